@@ -9,6 +9,12 @@ Pipeline per tick (200 Hz, no I/O, no allocation beyond a few small tuples)::
 A command change takes effect at the very next tick and keeps the gait phase: this is the
 naive behaviour the learned command filter exists to make safe.
 
+Speed calibration: the kinematic stride is ``s = v / (2 f)``; how fast the body really goes
+depends on the foot path (a swing that hooks back at lift-off and touch-down pushes extra).
+Each library carries ``stride_gain`` = (backwards, forwards) factors on ``s`` and a
+``turn_gain`` on the curvature, measured by :func:`quadteleop.sim.calibrate.calibrate_gait`
+so that v̂ = ±0.5 walks at ±0.3 m/s and (0.5, 0.5) turns at the commanded yaw rate.
+
 Standing: the controller starts standing (every foot under its hip on the stance line).
 A nonzero v̂ starts the trot; after a zero v̂ for one whole cycle (the robot steps in place
 meanwhile) it stops at the next half-cycle boundary, where every foot is on the ground
@@ -41,21 +47,25 @@ TROT_OFFSETS = {"fl": 0.0, "br": 0.0, "fr": 0.5, "bl": 0.5}
 MODELS_DIR = Path(__file__).resolve().parents[3] / "models"
 LEARNED_LIBRARY = MODELS_DIR / "gait" / "learned.json"
 UNIT_LIBRARY = MODELS_DIR / "gait" / "unit.json"
-#: Stride calibration: measured body speed / kinematic speed is below 1 (feet slip and the
-#: stance is not perfectly tracked); sl is scaled by this factor so that v̂ = 0.5 walks at
-#: ~0.3 m/s. Measured with `quadteleop bench calibrate` (see README).
-STRIDE_GAIN = 1.0
+#: Largest curvature (1/m) given to the leg planes: a 0.15 m radius, well outside the chassis.
+MAX_CURVATURE = 1.0 / 0.15
+#: The gait used when none is named: the ARS-learned library once it ships.
+DEFAULT_GAIT = "learned" if LEARNED_LIBRARY.exists() else "bezier"
 
 
 def resolve_gait(gait: str | Path | TrajectoryLibrary) -> tuple[str, TrajectoryLibrary | None]:
-    """Turn a ``--gait`` value into (kind, library): 'elliptic', 'bezier' (unit), 'learned' or a path."""
+    """Turn a ``--gait`` value into (kind, library).
+
+    ``elliptic`` (the baseline, no library), ``bezier`` (the shipped unit-weight library),
+    ``learned`` (the shipped ARS library) or a path to a library file.
+    """
     if isinstance(gait, TrajectoryLibrary):
         return "bezier", gait
     name = str(gait)
     if name == "elliptic":
         return "elliptic", None
-    if name in ("bezier", "unit"):
-        return "bezier", TrajectoryLibrary.unit()
+    if name == "bezier":
+        return "bezier", TrajectoryLibrary.load(UNIT_LIBRARY)
     if name == "learned":
         return "bezier", TrajectoryLibrary.load(LEARNED_LIBRARY)
     return "bezier", TrajectoryLibrary.load(name)
@@ -69,12 +79,20 @@ class GaitController:
         gait: str | Path | TrajectoryLibrary = "bezier",
         frequency: float = GAIT_FREQUENCY,
         params: Stoch2Params = DEFAULT_PARAMS,
-        stride_gain: float = STRIDE_GAIN,
+        stride_gain: tuple[float, float] | None = None,
+        turn_gain: float | None = None,
     ) -> None:
         self.kind, self.library = resolve_gait(gait)
         self.frequency = frequency
         self.params = params
-        self.stride_gain = stride_gain
+        if stride_gain is None:
+            stride_gain = self.library.stride_gain if self.library is not None else (1.0, 1.0)
+        #: (backwards, forwards) multipliers on the kinematic stride, from calibration
+        self.stride_gain = (float(stride_gain[0]), float(stride_gain[1]))
+        if turn_gain is None:
+            turn_gain = self.library.turn_gain if self.library is not None else 1.0
+        #: multiplier on the commanded curvature used for the leg planes, from calibration
+        self.turn_gain = float(turn_gain)
         self.kin = FiveBarKinematics(params.leg)
         self._cached_cmd: tuple[float, float] | None = None
         self._cached: list[tuple[float, float, tuple[float, ...]]] = []
@@ -95,8 +113,10 @@ class GaitController:
         """Per leg (ψ_i, sl_i, weights) for a command; cached while the command is unchanged."""
         cmd = (v_hat, r_hat)
         if cmd != self._cached_cmd:
-            stride = self.stride_gain * V_MAX * v_hat / (2.0 * self.frequency)
-            planes = leg_planes(stride, r_hat / R_MIN, self.params)
+            gain = self.stride_gain[1] if v_hat >= 0 else self.stride_gain[0]
+            stride = gain * V_MAX * v_hat / (2.0 * self.frequency)
+            kappa = max(-MAX_CURVATURE, min(MAX_CURVATURE, self.turn_gain * r_hat / R_MIN))
+            planes = leg_planes(stride, kappa, self.params)
             if self.library is not None:
                 w = self.library.weights_at(v_hat, r_hat)
                 weights = [tuple(float(x) for x in w[k]) for k in range(len(LEG_NAMES))]

@@ -16,7 +16,6 @@ Files are JSON (``format: quadteleop-gait-library``, ``version: 1``), written at
 from __future__ import annotations
 
 import json
-import math
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -78,6 +77,17 @@ class TrajectoryLibrary:
     def cell_command(self, i: int, j: int) -> tuple[float, float]:
         return float(self.grid_v[i]), float(self.grid_r[j])
 
+    @property
+    def stride_gain(self) -> tuple[float, float]:
+        """(backwards, forwards) stride calibration factors stored with the library."""
+        g = self.meta.get("stride_gain", (1.0, 1.0))
+        return float(g[0]), float(g[1])
+
+    @property
+    def turn_gain(self) -> float:
+        """Curvature calibration factor stored with the library."""
+        return float(self.meta.get("turn_gain", 1.0))
+
     def mirror_index(self, j: int) -> int:
         """Index of the r̂ column that mirrors column ``j`` (-r̂)."""
         target = -self.grid_r[j]
@@ -126,6 +136,7 @@ class TrajectoryLibrary:
                 json.dump(self.to_dict(), fh)
                 fh.flush()
                 os.fsync(fh.fileno())
+            os.chmod(tmp, 0o644)
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -159,6 +170,3 @@ class TrajectoryLibrary:
             raise LibraryError(f"gait library {path} is malformed: {exc}") from None
         return lib
 
-
-def is_finite_command(v: float, r: float) -> bool:
-    return math.isfinite(v) and math.isfinite(r)

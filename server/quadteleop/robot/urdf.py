@@ -58,12 +58,20 @@ def _box_inertial(
 
 
 def _rod(
-    name: str, mass: float, length: float, color: str, extra: str = "", rotor: float = 0.0
+    name: str,
+    mass: float,
+    length: float,
+    color: str,
+    extra: str = "",
+    rotor: float = 0.0,
+    collide: bool = False,
 ) -> str:
     """A link whose body is a cylinder hanging along -z from its joint.
 
     ``rotor`` (kg m^2) is a motor's reflected inertia about the joint axis (y), added as a thin
-    disc would (J about y, J/2 about x and z) so the tensor stays physical.
+    disc would (J about y, J/2 about x and z) so the tensor stays physical. ``collide`` adds
+    the cylinder as a collision shape (off by default: only the chassis box and the foot
+    spheres touch the ground, which keeps contact handling cheap).
     """
     r = LINK_RADIUS
     i_perp = mass * (3 * r * r + length * length) / 12.0
@@ -75,7 +83,7 @@ def _rod(
         + _inertial(mass, i_perp + rotor / 2, i_perp + rotor, i_axis + rotor / 2,
                     (0.0, 0.0, -length / 2))
         + f'<visual>{origin}<geometry>{geom}</geometry><material name="{color}"/></visual>'
-        + f"<collision>{origin}<geometry>{geom}</geometry></collision>"
+        + (f"<collision>{origin}<geometry>{geom}</geometry></collision>" if collide else "")
         + extra
         + "</link>"
     )

@@ -38,6 +38,9 @@ SUBSTEPS = round(CONTROL_DT / PHYSICS_DT)
 KP = 60.0  # N m / rad
 KD = 1.0  # N m s / rad
 LOOP_MAX_FORCE = 400.0  # N, loop-closure constraint
+#: Constraint-solver iterations per physics step (pybullet's default is 50; 20 gives the
+#: same gait measurements within noise at ~1.3x the speed, see README "Simulator").
+SOLVER_ITERATIONS = 20
 
 
 @lru_cache(maxsize=4)
@@ -78,7 +81,9 @@ class PybulletBackend:
         c = self._cid
         pb.resetSimulation(physicsClientId=c)
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
-        pb.setPhysicsEngineParameter(fixedTimeStep=PHYSICS_DT, physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=PHYSICS_DT, numSolverIterations=SOLVER_ITERATIONS, physicsClientId=c
+        )
         self.ground = pb.createMultiBody(
             0, pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c), physicsClientId=c
         )

@@ -1,0 +1,74 @@
+"""Real-time factor benchmark: our simulator against pybullet's laikago, in one process, one core."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pybullet as pb
+import pybullet_data
+
+
+def _pin_one_core() -> int | None:
+    if hasattr(os, "sched_setaffinity"):
+        core = sorted(os.sched_getaffinity(0))[0]
+        os.sched_setaffinity(0, {core})
+        return core
+    return None
+
+
+def laikago_rtf(seconds: float) -> float:
+    """Simulated/wall seconds of pybullet_data's laikago_toes.urdf at 240 Hz on a plane."""
+    cid = pb.connect(pb.DIRECT)
+    try:
+        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=cid)
+        pb.setGravity(0, 0, -9.81, physicsClientId=cid)
+        pb.setTimeStep(1.0 / 240.0, physicsClientId=cid)
+        pb.loadURDF("plane.urdf", physicsClientId=cid)
+        pb.loadURDF("laikago/laikago_toes.urdf", [0, 0, 0.5], [0, 0.5**0.5, 0.5**0.5, 0],
+                    physicsClientId=cid)
+        n = round(seconds * 240)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            pb.stepSimulation(physicsClientId=cid)
+        return n / 240.0 / (time.perf_counter() - t0)
+    finally:
+        pb.disconnect(physicsClientId=cid)
+
+
+def stoch2_rtf(seconds: float, gait: str = "bezier", v: float = 0.5, r: float = 0.0) -> dict:
+    """Real-time factor of the whole walking loop (gait controller + IK + PD + physics)."""
+    from quadteleop.gait.controller import GaitController
+    from quadteleop.sim.backend import PybulletBackend
+
+    with PybulletBackend() as sim:
+        ctl = GaitController(gait)
+        sim.reset()
+        n = round(seconds / sim.control_dt)
+        t_ctl = 0.0
+        t0 = time.perf_counter()
+        for _ in range(n):
+            a = time.perf_counter()
+            q = ctl.step(v, r)
+            t_ctl += time.perf_counter() - a
+            sim.send_joint_targets(q)
+            sim.step()
+        wall = time.perf_counter() - t0
+    return {"rtf": n * sim.control_dt / wall, "controller_share": t_ctl / wall}
+
+
+def run_rtf_benchmark(seconds: float = 20.0) -> dict:
+    """Both real-time factors and their ratio, measured back to back on one pinned core."""
+    core = _pin_one_core()
+    base = laikago_rtf(seconds)
+    ours = stoch2_rtf(seconds)
+    base2 = laikago_rtf(seconds)  # again, to see the machine's drift
+    laikago = (base + base2) / 2
+    return {
+        "core": core,
+        "simulated_seconds": seconds,
+        "stoch2_rtf": ours["rtf"],
+        "stoch2_controller_share": ours["controller_share"],
+        "laikago_240hz_rtf": laikago,
+        "ratio_stoch2_over_laikago": ours["rtf"] / laikago,
+    }
