@@ -37,7 +37,7 @@ from quadteleop.gait.commands import R_MIN, V_MAX, check_command
 from quadteleop.gait.library import TrajectoryLibrary
 from quadteleop.gait.planes import leg_planes
 from quadteleop.gait.trajectory import STANCE_U, bezier_foot, elliptic_foot
-from quadteleop.robot.kinematics import FiveBarKinematics, leg_ik_3d
+from quadteleop.robot.kinematics import FiveBarKinematics, leg_ik_3d, leg_motor_targets
 from quadteleop.robot.params import DEFAULT_PARAMS, LEG_NAMES, Stoch2Params
 
 GAIT_FREQUENCY = 2.5  # Hz, trot cycle
@@ -163,8 +163,8 @@ class GaitController:
         return targets
 
     def _targets(self, v_hat: float, r_hat: float) -> np.ndarray:
-        q = np.empty(3 * len(LEG_NAMES))
-        for k, foot in enumerate(self.foot_targets(v_hat, r_hat)):
-            abd, sol = leg_ik_3d(foot, self.kin, self.params)
-            q[3 * k : 3 * k + 3] = (abd, sol.motor1, sol.motor2)
-        return q
+        q: list[float] = []
+        limit = self.params.abd_limit
+        for foot in self.foot_targets(v_hat, r_hat):
+            q.extend(leg_motor_targets(foot, self.kin, limit))
+        return np.array(q)

@@ -91,8 +91,11 @@ class FiveBarKinematics:
         self._c_side = self._coupler_side(0.0, -0.2)
 
     # -- inverse -------------------------------------------------------------------------
-    def _points(self, x: float, u: float) -> tuple[float, float, float, float]:
-        """Planar absolute angles (upper, lower, crank, coupler) for a foot at (x, u)."""
+    def _points(self, x: float, u: float, passive: bool = True) -> tuple[float, ...]:
+        """Planar absolute angles (upper, lower, crank, coupler) for a foot at (x, u).
+
+        With ``passive=False`` the coupler angle is not computed (returned as nan).
+        """
         p = self.p
         ax, au = self.a
         q1 = _two_link_ik(x - ax, u - au, p.l1, p.l2, self.KNEE_BRANCH)
@@ -102,9 +105,16 @@ class FiveBarKinematics:
         cx, cu = kx + p.coupler_offset * math.cos(ca), ku + p.coupler_offset * math.sin(ca)
         bx, bu = self.b
         q2 = _two_link_ik(cx - bx, cu - bu, p.l4, p.l5, self.CRANK_BRANCH)
+        if not passive:
+            return q1, lower, q2, math.nan
         dx, du = bx + p.l4 * math.cos(q2), bu + p.l4 * math.sin(q2)
         coupler = math.atan2(cu - du, cx - dx)
         return q1, lower, q2, coupler
+
+    def motor_angles(self, x: float, u: float) -> tuple[float, float]:
+        """Just the two motor angles (joint convention) for a foot at (x, u): the 200 Hz path."""
+        q1, _, q2, _ = self._points(x, u, passive=False)
+        return _wrap(q1 + HALF_PI), _wrap(q2 + HALF_PI)
 
     def _coupler_side(self, x: float, u: float) -> float:
         q1, lower, q2, _ = self._points(x, u)
@@ -201,6 +211,23 @@ def leg_ik_3d(
         )
     kin = kin or FiveBarKinematics(params.leg)
     return abd, kin.ik(x, -math.hypot(y, z))
+
+
+def leg_motor_targets(
+    foot_hip: tuple[float, float, float],
+    kin: FiveBarKinematics,
+    abd_limit: float = DEFAULT_PARAMS.abd_limit,
+) -> tuple[float, float, float]:
+    """(abduction, motor1, motor2) in rad for a foot in the hip frame: :func:`leg_ik_3d` without
+    the passive angles, for the control loop. Raises :class:`UnreachableError` likewise."""
+    x, y, z = foot_hip
+    if not z < 0.0:
+        raise UnreachableError(f"foot target {foot_hip} is not below the hip")
+    abd = math.atan2(y, -z)
+    if abs(abd) > abd_limit:
+        raise UnreachableError(f"foot target {foot_hip} needs abduction {abd:.3f} rad")
+    m1, m2 = kin.motor_angles(x, -math.hypot(y, z))
+    return abd, m1, m2
 
 
 def leg_fk_3d(

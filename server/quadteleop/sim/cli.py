@@ -48,10 +48,9 @@ def register_bench(sub: argparse._SubParsersAction) -> None:
 
 def _walk(args: argparse.Namespace) -> int:
     from quadteleop.gait.commands import check_command
+    from quadteleop.gait.controller import DEFAULT_GAIT
     from quadteleop.sim.backend import PybulletBackend
     from quadteleop.sim.walk import run_walk
-
-    from quadteleop.gait.controller import DEFAULT_GAIT
 
     check_command(args.v, args.r)
     backend = PybulletBackend(gui=args.gui)
