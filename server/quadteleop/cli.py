@@ -37,8 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMAND_MODULES:
         try:
             module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:  # a domain not built yet
-            if exc.name == name:
+        except ModuleNotFoundError as exc:  # a domain package not built yet
+            if exc.name and (name == exc.name or name.startswith(exc.name + ".")):
                 continue
             raise
         if hasattr(module, "register"):
