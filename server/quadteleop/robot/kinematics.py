@@ -87,7 +87,8 @@ class FiveBarKinematics:
         self.p = leg or DEFAULT_PARAMS.leg
         self.a = (0.0, -self.p.motor_drop)
         self.b = (self.p.motor_spacing, -self.p.motor_drop)
-        # Which side of D->K the coupler point C lies on, fixed by the assembly mode.
+        # Which side of D->K the coupler point C lies on (cross(K-D, C-D) > 0: left), fixed by
+        # the assembly mode; FK picks the circle intersection on that side.
         self._c_side = self._coupler_side(0.0, -0.2)
 
     # -- inverse -------------------------------------------------------------------------
@@ -149,13 +150,9 @@ class FiveBarKinematics:
         k = (self.a[0] + p.l1 * math.cos(q1), self.a[1] + p.l1 * math.sin(q1))
         d = (self.b[0] + p.l4 * math.cos(q2), self.b[1] + p.l4 * math.sin(q2))
         # C is coupler_offset from K and l5 from D; the assembly mode fixes the side.
-        c = _circle_intersection(d, p.l5, k, p.coupler_offset, self._c_side_for_fk())
+        c = _circle_intersection(d, p.l5, k, p.coupler_offset, self._c_side)
         lower = math.atan2(c[1] - k[1], c[0] - k[0]) + p.coupler_angle
         return (k[0] + p.l2 * math.cos(lower), k[1] + p.l2 * math.sin(lower))
-
-    def _c_side_for_fk(self) -> float:
-        # _circle_intersection measures the side from D towards K; cross(K-D, C-D) > 0 is left.
-        return self._c_side
 
 
 def _wrap(a: float) -> float:

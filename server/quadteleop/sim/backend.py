@@ -19,7 +19,6 @@ Example::
 
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 from pathlib import Path
 
@@ -222,6 +221,3 @@ class PybulletBackend:
         except Exception:
             pass
 
-
-def wrap_angle(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
