@@ -132,3 +132,16 @@ def test_walk_cli_bad_input_is_a_clear_error():
         capture_output=True, text=True,
     )
     assert out.returncode == 2 and "does not exist" in out.stderr
+
+
+def test_tiny_speed_from_a_decaying_filter_still_stops_the_robot():
+    ctl = GaitController("bezier")
+    for _ in range(100):
+        ctl.step(0.8, 0.3)
+    v = 0.8
+    for _ in range(600):  # exponential decay that never reaches exactly zero
+        v *= 0.97
+        q = ctl.step(v, 0.3)
+    assert 0.0 < v < 1e-6
+    assert not ctl.walking
+    assert np.allclose(q, ctl.standing_targets)

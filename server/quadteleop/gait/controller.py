@@ -16,7 +16,7 @@ Each library carries ``stride_gain`` = (backwards, forwards) factors on ``s`` an
 so that v̂ = ±0.5 walks at ±0.3 m/s and (0.5, 0.5) turns at the commanded yaw rate.
 
 Standing: the controller starts standing (every foot under its hip on the stance line).
-A nonzero v̂ starts the trot; after a zero v̂ for one whole cycle (the robot steps in place
+A v̂ outside the dead-band ``|v̂| < STAND_DEADBAND`` starts the trot; after a zero v̂ for one whole cycle (the robot steps in place
 meanwhile) it stops at the next half-cycle boundary, where every foot is on the ground
 under its hip.
 
@@ -47,6 +47,10 @@ TROT_OFFSETS = {"fl": 0.0, "br": 0.0, "fr": 0.5, "bl": 0.5}
 MODELS_DIR = Path(__file__).resolve().parents[3] / "models"
 LEARNED_LIBRARY = MODELS_DIR / "gait" / "learned.json"
 UNIT_LIBRARY = MODELS_DIR / "gait" / "unit.json"
+#: |v̂| below this counts as zero: the robot stands. A smoothed or filtered command that
+#: decays towards zero (1e-15 after a filter's exponential tail) must stop the robot, not
+#: leave it stepping and creeping forever.
+STAND_DEADBAND = 0.01
 #: Largest curvature (1/m) given to the leg planes: a 0.15 m radius, well outside the chassis.
 MAX_CURVATURE = 1.0 / 0.15
 #: The gait used when none is named: the ARS-learned library once it ships.
@@ -149,6 +153,8 @@ class GaitController:
         """
         check_command(v_hat, r_hat)
         v_hat, r_hat = float(v_hat), float(r_hat)
+        if abs(v_hat) < STAND_DEADBAND:
+            v_hat = 0.0
         moving = v_hat != 0.0
         if moving and not self.walking:
             self.walking, self.phase = True, 0.0
