@@ -1,5 +1,19 @@
-"""The pybullet simulator backend and its measurements."""
+"""The pybullet simulator backend and its measurements.
 
-from quadteleop.sim.backend import CONTROL_DT, PHYSICS_DT, PybulletBackend
+Names are imported lazily so that importing ``quadteleop.sim.cli`` (which every
+``quadteleop`` command does) does not load pybullet.
+"""
+
+from __future__ import annotations
+
+from typing import Any
 
 __all__ = ["CONTROL_DT", "PHYSICS_DT", "PybulletBackend"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in __all__:
+        from quadteleop.sim import backend
+
+        return getattr(backend, name)
+    raise AttributeError(f"module 'quadteleop.sim' has no attribute {name!r}")

@@ -1,0 +1,472 @@
+"""Learn the trajectory library: ARS per cell over the (v̂, r̂) grid, with mirror symmetry,
+warm starts, resumable checkpoints and a process pool (or a Ray cluster) for the rollouts.
+
+* **Parameters** (:func:`weights_from_theta`): per leg, the log of the swing weights
+  w1..w5 with w0 = 1 (a rational Bézier is unchanged by a common scale of its weights, so one
+  weight per leg is redundant). θ has 4 legs × 5 = 20 numbers; w = exp(θ) is positive by
+  construction. (A 16-number variant, w0 = w5 = 1, is accepted too.) The stance stays the
+  straight line of ``gait/trajectory.py``.
+* **Grid and symmetry**: only the 50 cells with r̂ > 0 are learned (the grid has no r̂ = 0);
+  the cell at −r̂ gets the mirrored weights (left and right legs swapped,
+  :data:`~quadteleop.gait.library.MIRROR_LEGS`), as :meth:`TrajectoryLibrary.mirrored` does.
+* **Order and warm start**: two seed cells (v̂ = ±0.556, r̂ = 0.111) start from the unit
+  weights with ``seed_factor`` × the iterations; the other cells follow in breadth-first order
+  over the grid, each starting from the best (by J) of up to two already-learned grid
+  neighbours and the unit weights (evaluated in one parallel batch, together with the
+  elliptic baseline for the report). The cell ships the best point ARS evaluated.
+* **Resume**: after every ARS iteration the run's state (finished cells, the current cell's
+  ARS state) is written atomically to ``<out>.ckpt.json``; a killed run started again with
+  the same settings continues from the last finished iteration. The library file is rewritten
+  atomically after each finished cell (untouched cells keep the base library's weights).
+* **Pools**: :class:`LocalPool` (fork-started processes, one pybullet client each) or
+  :class:`RayPool` (one Ray actor per worker, on a local instance or at an address).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from quadteleop.gait.controller import UNIT_LIBRARY
+from quadteleop.gait.library import GRID_R, GRID_V, MIRROR_LEGS, N_WEIGHTS, TrajectoryLibrary
+from quadteleop.gaitlearn.ars import ARS, ARSConfig
+from quadteleop.gaitlearn.objective import N_LEGS, RolloutSpec, rollout
+
+CKPT_FORMAT = "quadteleop-gaitlearn-checkpoint"
+N_THETA = N_LEGS * (N_WEIGHTS - 1)
+SEED_CELLS = ((0.556, 0.111), (-0.556, 0.111))
+
+
+def weights_from_theta(theta: np.ndarray) -> np.ndarray:
+    """(4, 6) Bézier weights from θ, legs in LEG_NAMES order: 16 numbers = log w1..w4 per leg
+    (w0 = w5 = 1), or 20 numbers = log w1..w5 per leg (w0 = 1)."""
+    theta = np.asarray(theta, dtype=float)
+    free = theta.size // N_LEGS
+    if theta.size % N_LEGS or free not in (N_WEIGHTS - 2, N_WEIGHTS - 1):
+        raise ValueError(
+            f"θ needs {N_LEGS * (N_WEIGHTS - 2)} or {N_LEGS * (N_WEIGHTS - 1)} numbers"
+        )
+    w = np.exp(theta.reshape(N_LEGS, free))
+    ones = np.ones((N_LEGS, 1))
+    return np.concatenate([ones, w] + ([ones] if free == N_WEIGHTS - 2 else []), axis=1)
+
+
+def theta_from_weights(weights: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`weights_from_theta` (20 numbers; weights rescaled per leg to w0 = 1)."""
+    w = np.asarray(weights, dtype=float)
+    w = w / w[:, :1]
+    return np.log(w[:, 1:]).reshape(-1)
+
+
+def mirror_weights(weights: np.ndarray) -> np.ndarray:
+    """(4, 6) weights of the mirror-image cell: left and right legs swapped."""
+    return np.asarray(weights)[list(MIRROR_LEGS)].copy()
+
+
+def learned_cells() -> list[tuple[int, int]]:
+    """Grid indices (i, j) learned directly: every v̂, r̂ > 0."""
+    return [(i, j) for i in range(len(GRID_V)) for j in range(len(GRID_R)) if GRID_R[j] > 0]
+
+
+def cell_key(i: int, j: int) -> str:
+    return f"{i},{j}"
+
+
+def parse_cells(text: str | None) -> list[tuple[int, int]]:
+    """``--cells``: ``all`` (default), or ``v:r`` pairs of commands, comma-separated
+    (``0.556:0.111,1:0.333``); each snaps to the nearest grid cell, r̂ < 0 to its mirror."""
+    if not text or text == "all":
+        return learned_cells()
+    out = []
+    for part in text.split(","):
+        v, r = (float(x) for x in part.split(":"))
+        i = int(np.argmin(np.abs(GRID_V - v)))
+        j = int(np.argmin(np.abs(GRID_R - abs(r))))
+        if GRID_R[j] <= 0:
+            j = int(np.argmin(np.abs(GRID_R - 0.111)))
+        if (i, j) not in out:
+            out.append((i, j))
+    return out
+
+
+def cell_order(cells: Iterable[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Breadth-first order from the seed cells over the 4-neighbour grid (see module doc)."""
+    todo = set(cells)
+    seeds = []
+    for v, r in SEED_CELLS:
+        s = (int(np.argmin(np.abs(GRID_V - v))), int(np.argmin(np.abs(GRID_R - r))))
+        if s in todo:
+            seeds.append(s)
+    if not seeds:
+        seeds = [min(todo, key=lambda c: (abs(GRID_V[c[0]] - 0.556), GRID_R[c[1]]))] if todo else []
+    order, frontier = [], list(seeds)
+    seen = set(seeds)
+    while frontier:
+        nxt = []
+        for c in frontier:
+            order.append(c)
+            i, j = c
+            for n in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+                if n in todo and n not in seen:
+                    seen.add(n)
+                    nxt.append(n)
+        frontier = nxt
+    order += sorted(todo - set(order))
+    return order
+
+
+# -- rollout pools ---------------------------------------------------------------------------
+Job = tuple  # (weights (4, 6) list or None for elliptic, v, r, spec dict, meta dict)
+
+_worker_backend = None
+
+
+def _init_worker() -> None:
+    global _worker_backend
+    from quadteleop.sim.backend import PybulletBackend
+
+    _worker_backend = PybulletBackend()
+
+
+def run_job(job: Job, backend=None) -> dict:
+    """Run one rollout job (in a worker process, a Ray actor or in-process)."""
+    weights, v, r, spec, meta = job
+    w = None if weights is None else np.asarray(weights, dtype=float)
+    return rollout(
+        w,
+        v,
+        r,
+        RolloutSpec.from_dict(spec),
+        meta,
+        backend=backend if backend is not None else _worker_backend,
+    )
+
+
+def _run_job_in_worker(job: Job) -> dict:
+    return run_job(job)
+
+
+class LocalPool:
+    """Rollouts over ``workers`` local processes (``workers=1``: in this process)."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = workers or default_workers()
+        self.name = f"local×{self.workers}"
+        if self.workers == 1:
+            from quadteleop.sim.backend import PybulletBackend
+
+            self._backend = PybulletBackend()
+            self._pool = None
+        else:
+            self._pool = mp.get_context("fork").Pool(self.workers, initializer=_init_worker)
+
+    def map(self, jobs: Sequence[Job]) -> list[dict]:
+        if self._pool is None:
+            return [run_job(j, self._backend) for j in jobs]
+        return self._pool.map(_run_job_in_worker, jobs, chunksize=1)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.close()
+            self._pool.join()
+        else:
+            self._backend.close()
+
+
+class RayPool:
+    """Rollouts over ``workers`` Ray actors, each with its own pybullet backend.
+
+    ``address=None`` starts a local Ray instance; ``"auto"`` or ``"ray://host:10001"`` joins a
+    cluster (its nodes need this package installed, e.g. through a runtime environment).
+    """
+
+    def __init__(self, workers: int | None = None, address: str | None = None) -> None:
+        import ray
+
+        self._ray = ray
+        self._own = not ray.is_initialized()
+        if self._own:
+            if address:
+                ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+            else:
+                ray.init(
+                    num_cpus=workers or default_workers(),
+                    include_dashboard=False,
+                    ignore_reinit_error=True,
+                    log_to_driver=False,
+                )
+        n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        self.workers = n
+        self.name = f"ray×{n}" + (f"@{address}" if address else "")
+
+        @ray.remote(num_cpus=1)
+        class RolloutActor:
+            def __init__(self) -> None:
+                from quadteleop.sim.backend import PybulletBackend
+
+                self.backend = PybulletBackend()
+
+            def run(self, job: Job) -> dict:
+                return run_job(job, self.backend)
+
+        self._actors = [RolloutActor.remote() for _ in range(n)]
+
+    def map(self, jobs: Sequence[Job]) -> list[dict]:
+        from ray.util import ActorPool
+
+        pool = ActorPool(self._actors)
+        return list(pool.map(lambda a, j: a.run.remote(j), list(jobs)))
+
+    def close(self) -> None:
+        for a in self._actors:
+            self._ray.kill(a)
+        if self._own:
+            self._ray.shutdown()
+
+
+def default_workers() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+# -- the learner ------------------------------------------------------------------------------
+@dataclass
+class LearnConfig:
+    """Settings of a run; a checkpoint is only resumed with the same settings."""
+
+    iterations: int = 5
+    seed_factor: int = 3
+    seed: int = 0
+    spec: RolloutSpec = field(default_factory=RolloutSpec)
+    ars: ARSConfig = field(default_factory=ARSConfig)
+
+    def as_dict(self) -> dict:
+        return {
+            "iterations": self.iterations,
+            "seed_factor": self.seed_factor,
+            "seed": self.seed,
+            "spec": self.spec.as_dict(),
+            "ars": self.ars.as_dict(),
+            "parameters": "per-leg log w1..w5, w0 = 1 (20)",
+        }
+
+
+def _atomic_json(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(data, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def checkpoint_path(out: Path) -> Path:
+    return out.with_name(out.name + ".ckpt.json")
+
+
+def load_checkpoint(path: Path) -> dict | None:
+    """The checkpoint at ``path``, or None if there is none (a torn file cannot exist: it is
+    written by rename)."""
+    if not path.exists():
+        return None
+    data = json.loads(path.read_text(encoding="utf-8"))
+    if data.get("format") != CKPT_FORMAT:
+        raise ValueError(f"{path} is not a gait-learning checkpoint")
+    return data
+
+
+def build_library(
+    base: TrajectoryLibrary, cells: dict, config: dict | None = None
+) -> TrajectoryLibrary:
+    """Base library with every finished cell (and its mirror) replaced by the learned weights."""
+    w = base.weights.copy()
+    done = []
+    for key, rec in cells.items():
+        if rec.get("status") != "done":
+            continue
+        i, j = (int(x) for x in key.split(","))
+        cw = np.asarray(rec["weights"], dtype=float)
+        w[i, j] = cw
+        w[i, base.mirror_index(j)] = mirror_weights(cw)
+        done.append(key)
+    meta = {
+        "name": "learned",
+        "source": "quadteleop learn-gaits (ARS)",
+        "stride_gain": list(base.stride_gain),
+        "turn_gain": base.turn_gain,
+        "calibration": "stride/turn gains of the base library " + str(base.meta.get("name")),
+        "learned_cells": sorted(done),
+        "mirrored": "r̂ < 0 cells mirror r̂ > 0 (legs swapped)",
+    }
+    if config:
+        meta["learning"] = config
+    return TrajectoryLibrary(w, base.grid_v.copy(), base.grid_r.copy(), meta)
+
+
+ProgressFn = Callable[[str, dict], None]
+
+
+def learn_library(
+    out: str | Path,
+    cells: Sequence[tuple[int, int]] | None = None,
+    config: LearnConfig | None = None,
+    pool: LocalPool | RayPool | None = None,
+    base: str | Path = UNIT_LIBRARY,
+    progress: ProgressFn | None = None,
+    restart: bool = False,
+    stop_after: int | None = None,
+) -> dict:
+    """Learn ``cells`` (grid indices with r̂ > 0; default all 50) and write the library ``out``.
+
+    Returns the checkpoint dict (per-cell records, timings). ``progress(event, info)`` is called
+    with ``"cell_start"``, ``"iteration"`` and ``"cell_done"``. ``stop_after`` stops after that
+    many ARS iterations in this call (for tests of resuming).
+    """
+    out = Path(out)
+    config = config or LearnConfig()
+    cfg_dict = config.as_dict()
+    base_lib = TrajectoryLibrary.load(base)
+    meta = {"stride_gain": list(base_lib.stride_gain), "turn_gain": base_lib.turn_gain}
+    ck_path = checkpoint_path(out)
+    state = None if restart else load_checkpoint(ck_path)
+    if state is not None and state["config"] != json.loads(json.dumps(cfg_dict)):
+        raise ValueError(
+            f"checkpoint {ck_path} was made with other settings; use --restart to start over"
+        )
+    if state is None:
+        state = {
+            "format": CKPT_FORMAT,
+            "config": cfg_dict,
+            "cells": {},
+            "current": None,
+            "wall_seconds": 0.0,
+            "rollouts": 0,
+        }
+    order = cell_order(cells if cells is not None else learned_cells())
+    own_pool = pool is None
+    pool = pool or LocalPool()
+    spec_d = config.spec.as_dict()
+    iters_done_here = 0
+    t_run = time.perf_counter()
+    wall_before = float(state.get("wall_seconds", 0.0))
+
+    def save() -> None:
+        state["wall_seconds"] = wall_before + time.perf_counter() - t_run
+        _atomic_json(ck_path, state)
+
+    def evaluate(points: Sequence[np.ndarray | None], v: float, r: float) -> list[dict]:
+        jobs = [
+            (None if p is None else weights_from_theta(p).tolist(), v, r, spec_d, meta)
+            for p in points
+        ]
+        res = pool.map(jobs)
+        state["rollouts"] += len(jobs)
+        cur = state.get("current")
+        if cur is not None:
+            cur["rollouts"] = cur.get("rollouts", 0) + len(jobs)
+            for p, x in zip(points, res):  # the measurements of the best point so far
+                best = cur.get("best")
+                if p is not None and (best is None or x["j"] < best["j"]):
+                    cur["best"] = x
+        return res
+
+    try:
+        for n_cell, (i, j) in enumerate(order):
+            key = cell_key(i, j)
+            if state["cells"].get(key, {}).get("status") == "done":
+                continue
+            v, r = float(GRID_V[i]), float(GRID_R[j])
+            is_seed = any(abs(v - sv) < 0.01 and abs(r - sr) < 0.01 for sv, sr in SEED_CELLS)
+            n_iter = config.iterations * (config.seed_factor if is_seed else 1)
+            cur = state.get("current")
+            t_cell = time.perf_counter()
+            if cur is None or cur.get("cell") != key:
+                # start candidates: learned neighbours and the unit weights; plus the elliptic
+                names, points = ["elliptic", "unit"], [None, np.zeros(N_THETA)]
+                for ni, nj in ((i, j - 1), (i - 1, j), (i + 1, j), (i, j + 1)):
+                    rec = state["cells"].get(cell_key(ni, nj))
+                    if rec and rec.get("status") == "done" and len(points) < 4:
+                        names.append(f"cell {cell_key(ni, nj)}")
+                        points.append(np.asarray(rec["theta"]))
+                state["current"] = cur = {"cell": key, "rollouts": 0, "seconds": 0.0}
+                res = evaluate(points, v, r)
+                k = 1 + int(np.argmin([x["j"] for x in res[1:]]))
+                opt = ARS(config.ars, points[k], res[k]["j"])
+                cur.update(
+                    {
+                        "elliptic": res[0],
+                        "start": res[k],
+                        "warm_start": names[k],
+                        "unit": res[1],
+                        "ars": opt.to_dict(),
+                    }
+                )
+                save()
+            else:
+                opt = ARS.from_dict(cur["ars"])
+            seconds_before = float(cur.get("seconds", 0.0))
+            if progress:
+                progress(
+                    "cell_start",
+                    {
+                        "cell": key,
+                        "v": v,
+                        "r": r,
+                        "index": n_cell,
+                        "total": len(order),
+                        "iterations": n_iter,
+                        "done_iterations": opt.iteration,
+                    },
+                )
+            while opt.iteration < n_iter:
+                if stop_after is not None and iters_done_here >= stop_after:
+                    return state
+                rng = np.random.default_rng([config.seed, i, j, opt.iteration])
+                rec = opt.step(lambda pts, v=v, r=r: [x["j"] for x in evaluate(pts, v, r)], rng)
+                iters_done_here += 1
+                cur["ars"] = opt.to_dict()
+                cur["seconds"] = seconds_before + time.perf_counter() - t_cell
+                save()
+                if progress:
+                    progress("iteration", {"cell": key, **rec})
+            final = cur["best"]
+            cur["seconds"] = seconds_before + time.perf_counter() - t_cell
+            state["cells"][key] = {
+                "status": "done",
+                "v": v,
+                "r": r,
+                "theta": opt.best_theta.tolist(),
+                "weights": weights_from_theta(opt.best_theta).tolist(),
+                "j_start": cur["start"]["j"],
+                "j_best": opt.best_j,
+                "learned": final,
+                "elliptic": cur["elliptic"],
+                "unit": cur["unit"],
+                "start": cur["start"],
+                "warm_start": cur["warm_start"],
+                "iterations": opt.iteration,
+                "history": opt.history,
+                "rollouts": cur["rollouts"],
+                "seconds": cur["seconds"],
+            }
+            state["current"] = None
+            build_library(base_lib, state["cells"], cfg_dict).save(out)
+            save()
+            if progress:
+                progress("cell_done", {"cell": key, **state["cells"][key]})
+    finally:
+        if own_pool:
+            pool.close()
+    return state
