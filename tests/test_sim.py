@@ -69,7 +69,7 @@ def test_state_fields(sim):
     assert s.base_pos[2] > 0.2
 
 
-@pytest.mark.parametrize("gait", ["bezier", "elliptic"])
+@pytest.mark.parametrize("gait", ["learned", "bezier", "elliptic"])
 @pytest.mark.parametrize("v", [0.5, -0.5])
 def test_walks_straight_at_commanded_speed(sim, gait, v):
     out = run_walk(v, 0.0, 5.0, gait, backend=sim)
@@ -81,7 +81,7 @@ def test_walks_straight_at_commanded_speed(sim, gait, v):
     assert m["lateral_drift"] < 0.15
 
 
-@pytest.mark.parametrize("gait", ["bezier", "elliptic"])
+@pytest.mark.parametrize("gait", ["learned", "bezier", "elliptic"])
 @pytest.mark.parametrize("r", [0.5, -0.5])
 def test_turns_with_commanded_yaw_rate(sim, gait, r):
     out = run_walk(0.5, r, 5.0, gait, backend=sim)
