@@ -19,6 +19,7 @@ Example::
 
 from __future__ import annotations
 
+import time
 from functools import lru_cache
 from pathlib import Path
 
@@ -58,6 +59,7 @@ class PybulletBackend:
         kd: float = KD,
         torque_limit: float | None = None,
         friction: float | None = None,
+        profile: bool = False,
     ) -> None:
         self.params = params
         self.control_dt = CONTROL_DT
@@ -69,6 +71,9 @@ class PybulletBackend:
         if self._cid < 0:
             raise RuntimeError("could not start a pybullet physics client")
         self._kin = FiveBarKinematics(params.leg)
+        #: with ``profile=True``, wall seconds spent inside pybullet's stepSimulation
+        self.physics_seconds = 0.0
+        self._profile = profile
         self._build()
         self._targets = self._stand_targets.copy()
         self._t = 0.0
@@ -168,7 +173,12 @@ class PybulletBackend:
                 energy += abs(qd * t) * dt
             pb.setJointMotorControlArray(robot, motors, pb.TORQUE_CONTROL, forces=tau,
                                          physicsClientId=c)
-            pb.stepSimulation(physicsClientId=c)
+            if self._profile:
+                t0 = time.perf_counter()
+                pb.stepSimulation(physicsClientId=c)
+                self.physics_seconds += time.perf_counter() - t0
+            else:
+                pb.stepSimulation(physicsClientId=c)
         self._tau = np.array(tau)
         self._energy = energy
         self._t += self.control_dt

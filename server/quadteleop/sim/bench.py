@@ -41,7 +41,7 @@ def stoch2_rtf(seconds: float, gait: str = "bezier", v: float = 0.5, r: float = 
     from quadteleop.gait.controller import GaitController
     from quadteleop.sim.backend import PybulletBackend
 
-    with PybulletBackend() as sim:
+    with PybulletBackend(profile=True) as sim:
         ctl = GaitController(gait)
         sim.reset()
         n = round(seconds / sim.control_dt)
@@ -54,7 +54,15 @@ def stoch2_rtf(seconds: float, gait: str = "bezier", v: float = 0.5, r: float = 
             sim.send_joint_targets(q)
             sim.step()
         wall = time.perf_counter() - t0
-    return {"rtf": n * sim.control_dt / wall, "controller_share": t_ctl / wall}
+        physics = sim.physics_seconds
+    return {
+        "rtf": n * sim.control_dt / wall,
+        "controller_share": t_ctl / wall,
+        "physics_share": physics / wall,
+        "us_per_control_period": wall / n * 1e6,
+        "physics_us_per_control_period": physics / n * 1e6,
+        "physics_only_rtf_bound": n * sim.control_dt / physics,
+    }
 
 
 def run_rtf_benchmark(seconds: float = 20.0) -> dict:
@@ -69,6 +77,10 @@ def run_rtf_benchmark(seconds: float = 20.0) -> dict:
         "simulated_seconds": seconds,
         "stoch2_rtf": ours["rtf"],
         "stoch2_controller_share": ours["controller_share"],
+        "stoch2_physics_share": ours["physics_share"],
+        "stoch2_us_per_control_period": ours["us_per_control_period"],
+        "stoch2_physics_us_per_control_period": ours["physics_us_per_control_period"],
+        "stoch2_physics_only_rtf_bound": ours["physics_only_rtf_bound"],
         "laikago_240hz_rtf": laikago,
         "ratio_stoch2_over_laikago": ours["rtf"] / laikago,
     }
