@@ -27,11 +27,12 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
-import os
 import time
 from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
+
+from quadteleop.fileio import default_workers
 
 from .metrics import run_metrics
 from .suites import Case, get_suite
@@ -235,10 +236,6 @@ def _run_job(job: tuple) -> dict:
     ser = simulate(series_in, _filter_for(source), ctl, be, expert=case.expert)
     ser["wall_s"] = time.perf_counter() - wall0
     return ser
-
-
-def default_workers() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def _ref_key(v: float, r: float) -> tuple[float, float]:

@@ -16,13 +16,12 @@ Files are JSON (``format: quadteleop-gait-library``, ``version: 1``), written at
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from quadteleop.fileio import atomic_write_json
 from quadteleop.robot.params import LEG_NAMES
 
 GRID_V = np.linspace(-1.0, 1.0, 10)
@@ -128,20 +127,7 @@ class TrajectoryLibrary:
 
     def save(self, path: str | Path) -> Path:
         """Write the library atomically (a reader sees the old file or the new one)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                json.dump(self.to_dict(), fh)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return atomic_write_json(path, self.to_dict())
 
     @classmethod
     def load(cls, path: str | Path) -> TrajectoryLibrary:

@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-import os
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -35,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadteleop.fileio import atomic_write_json, default_workers
 from quadteleop.gait.controller import UNIT_LIBRARY
 from quadteleop.gait.library import GRID_R, GRID_V, MIRROR_LEGS, N_WEIGHTS, TrajectoryLibrary
 from quadteleop.gaitlearn.ars import ARS, ARSConfig
@@ -232,10 +231,6 @@ class RayPool:
             self._ray.shutdown()
 
 
-def default_workers() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-
-
 # -- the learner ------------------------------------------------------------------------------
 @dataclass
 class LearnConfig:
@@ -256,20 +251,6 @@ class LearnConfig:
             "ars": self.ars.as_dict(),
             "parameters": "per-leg log w1..w5, w0 = 1 (20)",
         }
-
-
-def _atomic_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def checkpoint_path(out: Path) -> Path:
@@ -364,7 +345,7 @@ def learn_library(
 
     def save() -> None:
         state["wall_seconds"] = wall_before + time.perf_counter() - t_run
-        _atomic_json(ck_path, state)
+        atomic_write_json(ck_path, state)
 
     def evaluate(points: Sequence[np.ndarray | None], v: float, r: float) -> list[dict]:
         jobs = [

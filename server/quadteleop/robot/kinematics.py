@@ -185,6 +185,23 @@ class Workspace:
         return np.asarray(pts)
 
 
+def _leg_plane_target(
+    foot_hip: tuple[float, float, float], abd_limit: float
+) -> tuple[float, float, float]:
+    """(abduction, x, u): the abduction angle and the leg-plane target of a hip-frame foot."""
+    x, y, z = foot_hip
+    if not all(math.isfinite(c) for c in (x, y, z)):
+        raise UnreachableError(f"foot target {foot_hip} is not finite")
+    if z >= 0.0:
+        raise UnreachableError(f"foot target {foot_hip} is not below the hip")
+    abd = math.atan2(y, -z)
+    if abs(abd) > abd_limit:
+        raise UnreachableError(
+            f"foot target {foot_hip} needs abduction {abd:.3f} rad, limit {abd_limit}"
+        )
+    return abd, x, -math.hypot(y, z)
+
+
 def leg_ik_3d(
     foot_hip: tuple[float, float, float],
     kin: FiveBarKinematics | None = None,
@@ -196,18 +213,9 @@ def leg_ik_3d(
     the foot to the left (+y). ``abd = atan2(y, -z)``; the leg-plane target is
     ``(x, -hypot(y, z))``.
     """
-    x, y, z = foot_hip
-    if not all(math.isfinite(c) for c in (x, y, z)):
-        raise UnreachableError(f"foot target {foot_hip} is not finite")
-    if z >= 0.0:
-        raise UnreachableError(f"foot target {foot_hip} is not below the hip")
-    abd = math.atan2(y, -z)
-    if abs(abd) > params.abd_limit:
-        raise UnreachableError(
-            f"foot target {foot_hip} needs abduction {abd:.3f} rad, limit {params.abd_limit}"
-        )
+    abd, x, u = _leg_plane_target(foot_hip, params.abd_limit)
     kin = kin or FiveBarKinematics(params.leg)
-    return abd, kin.ik(x, -math.hypot(y, z))
+    return abd, kin.ik(x, u)
 
 
 def leg_motor_targets(
@@ -217,13 +225,8 @@ def leg_motor_targets(
 ) -> tuple[float, float, float]:
     """(abduction, motor1, motor2) in rad for a foot in the hip frame: :func:`leg_ik_3d` without
     the passive angles, for the control loop. Raises :class:`UnreachableError` likewise."""
-    x, y, z = foot_hip
-    if not z < 0.0:
-        raise UnreachableError(f"foot target {foot_hip} is not below the hip")
-    abd = math.atan2(y, -z)
-    if abs(abd) > abd_limit:
-        raise UnreachableError(f"foot target {foot_hip} needs abduction {abd:.3f} rad")
-    m1, m2 = kin.motor_angles(x, -math.hypot(y, z))
+    abd, x, u = _leg_plane_target(foot_hip, abd_limit)
+    m1, m2 = kin.motor_angles(x, u)
     return abd, m1, m2
 
 

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
 import sys
 from collections.abc import Iterable
 
+from quadteleop.fileio import default_workers
 from quadteleop.gait.library import GRID_R, GRID_V
 
 _backend = None
@@ -30,10 +30,6 @@ def _run_cell(job: tuple[str, float, float, float]) -> dict:
     out = run_walk(v, r, seconds, backend=_backend, controller=_controllers[gait])
     out["gait"] = gait
     return out
-
-
-def default_workers() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def run_grid(
