@@ -44,6 +44,52 @@ def test_loop_closure_holds(sim):
         assert np.linalg.norm(np.subtract(a, b)) < 1e-3
 
 
+def test_loop_closure_holds_while_walking_fast_and_turning(sim):
+    from quadteleop.gait.controller import GaitController
+    from quadteleop.robot.urdf import coupler_points
+
+    sim.reset()
+    ctl = GaitController("learned")
+    on_lower, on_coupler = coupler_points()
+    worst = 0.0
+    for _ in range(400):  # 2 s at full speed in the tightest turn
+        sim.send_joint_targets(ctl.step(1.0, 1.0))
+        sim.step()
+        for leg in ("fl", "fr", "bl", "br"):
+            lo = pb.getLinkState(sim.robot, sim.joint_index[f"{leg}_knee"],
+                                 computeForwardKinematics=1, physicsClientId=sim._cid)
+            co = pb.getLinkState(sim.robot, sim.joint_index[f"{leg}_coupler"],
+                                 computeForwardKinematics=1, physicsClientId=sim._cid)
+            a = pb.multiplyTransforms(lo[4], lo[5], on_lower, [0, 0, 0, 1])[0]
+            b = pb.multiplyTransforms(co[4], co[5], on_coupler, [0, 0, 0, 1])[0]
+            worst = max(worst, float(np.linalg.norm(np.subtract(a, b))))
+    assert worst < 2e-3
+
+
+def test_cached_first_substep_state_changes_nothing():
+    # step() starts its first PD sub-step from the states read_state cached; the result must
+    # be bit-identical to reading them afresh
+    from quadteleop.gait.controller import GaitController
+
+    traces = []
+    for fresh in (False, True):
+        with PybulletBackend() as b:
+            b.reset()
+            ctl = GaitController("bezier")
+            for _ in range(60):
+                b.send_joint_targets(ctl.step(0.8, 0.3))
+                if fresh:
+                    b._joint_states = None
+                state = b.step()
+            traces.append(np.concatenate([state.base_pos, state.joint_pos, state.joint_torque]))
+    assert np.array_equal(traces[0], traces[1])
+
+
+def test_solver_settings_validated():
+    with pytest.raises(ValueError, match="at least 1"):
+        PybulletBackend(solver_iterations=0)
+
+
 def test_bad_targets_rejected(sim):
     sim.reset()
     with pytest.raises(ValueError, match="12"):

@@ -8,6 +8,12 @@
 * Motors: PD in torque mode, recomputed every physics sub-step like a motor driver's inner
   loop, ``τ = clip(kp (q* - q) - kd q̇, ±torque_limit)``.
 * Ground: a static plane, foot friction 0.6.
+* Solver: ``SOLVER_ITERATIONS`` = 10 iterations per step, each with ``SOLVER_INNER_ITERATIONS``
+  = 2 passes over the non-contact rows (the loop closures), which converge more slowly than
+  the contacts (``quadteleop bench sim-solver`` compares settings with a 50-iteration walk).
+* ``step()`` starts its first PD sub-step from the joint states that the last
+  ``read_state()`` (called by ``reset`` and ``step``) fetched: code that moves the pybullet
+  state by hand must call ``read_state()`` before the next ``step()``.
 
 Example::
 
@@ -38,9 +44,12 @@ SUBSTEPS = round(CONTROL_DT / PHYSICS_DT)
 KP = 60.0  # N m / rad
 KD = 1.0  # N m s / rad
 LOOP_MAX_FORCE = 400.0  # N, loop-closure constraint
-#: Constraint-solver iterations per physics step (pybullet's default is 50; 20 gives the
-#: same gait measurements within noise at ~1.3x the speed, see README "Simulator").
-SOLVER_ITERATIONS = 20
+#: Constraint-solver iterations per physics step (pybullet's default is 50), and the inner
+#: iterations on the non-contact rows (the four loop closures) within each. 10 x 2 tracks a
+#: 50-iteration reference more closely than 20 plain iterations and costs less (README
+#: "Simulator": the loop-closure rows converge slowly; contacts need few passes).
+SOLVER_ITERATIONS = 10
+SOLVER_INNER_ITERATIONS = 2
 
 
 @lru_cache(maxsize=4)
@@ -60,7 +69,12 @@ class PybulletBackend:
         torque_limit: float | None = None,
         friction: float | None = None,
         profile: bool = False,
+        solver_iterations: int = SOLVER_ITERATIONS,
+        solver_inner_iterations: int = SOLVER_INNER_ITERATIONS,
     ) -> None:
+        if int(solver_iterations) < 1 or int(solver_inner_iterations) < 1:
+            raise ValueError("solver iterations must be at least 1")
+        self._solver = (int(solver_iterations), int(solver_inner_iterations))
         self.params = params
         self.control_dt = CONTROL_DT
         self.physics_dt = PHYSICS_DT
@@ -76,6 +90,7 @@ class PybulletBackend:
         self._profile = profile
         self._build()
         self._targets = self._stand_targets.copy()
+        self._joint_states = None  # cached by read_state for the next step's first sub-step
         self._t = 0.0
         self._energy = 0.0
         self._fell = False
@@ -86,7 +101,10 @@ class PybulletBackend:
         pb.resetSimulation(physicsClientId=c)
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
         pb.setPhysicsEngineParameter(
-            fixedTimeStep=PHYSICS_DT, numSolverIterations=SOLVER_ITERATIONS, physicsClientId=c
+            fixedTimeStep=PHYSICS_DT,
+            numSolverIterations=self._solver[0],
+            numNonContactInnerIterations=self._solver[1],
+            physicsClientId=c,
         )
         self.ground = pb.createMultiBody(
             0, pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c), physicsClientId=c
@@ -164,8 +182,11 @@ class PybulletBackend:
         targets = self._targets.tolist()
         energy = 0.0
         tau = [0.0] * len(motors)
-        for _ in range(SUBSTEPS):
-            states = pb.getJointStates(robot, motors, physicsClientId=c)
+        # the first sub-step starts from the joint states read at the end of the last tick
+        states = self._joint_states
+        for sub in range(SUBSTEPS):
+            if sub or states is None:
+                states = pb.getJointStates(robot, motors, physicsClientId=c)
             for k, (q, qd, _, _) in enumerate(states):
                 t = kp * (targets[k] - q) - kd * qd
                 t = lim if t > lim else (-lim if t < -lim else t)
@@ -190,6 +211,7 @@ class PybulletBackend:
         lin, ang = pb.getBaseVelocity(robot, physicsClientId=c)
         rpy = np.array(pb.getEulerFromQuaternion(quat))
         js = pb.getJointStates(robot, self.motors, physicsClientId=c)
+        self._joint_states = js
         contacts = np.zeros(len(self.feet), dtype=bool)
         for cp in pb.getContactPoints(robot, self.ground, physicsClientId=c):
             link = cp[3]

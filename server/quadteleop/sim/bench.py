@@ -84,3 +84,48 @@ def run_rtf_benchmark(seconds: float = 20.0) -> dict:
         "laikago_240hz_rtf": laikago,
         "ratio_stoch2_over_laikago": ours["rtf"] / laikago,
     }
+
+
+#: (label, outer iterations, inner iterations on the loop-closure rows); the first is the reference
+SOLVER_SETTINGS = (("50x1", 50, 1), ("20x1", 20, 1), ("10x2", 10, 2))
+SOLVER_CELLS = ((0.5, 0.0), (-0.5, 0.0), (0.5, 0.5), (1.0, 1.0), (-1.0, -0.556), (0.111, 0.111))
+SOLVER_METRICS = ("forward_speed", "yaw_rate", "roll_amplitude", "pitch_amplitude")
+
+
+def solver_convergence(seconds: float = 5.0, gait: str | None = None) -> dict:
+    """Walk the same cells under each solver setting; errors against the 50-iteration walk.
+
+    Per setting: the ``run_walk`` measurements per cell, the mean absolute deviation of each
+    metric from the reference setting's, and pybullet's stepping time per control period
+    (µs, from the same walks). Run pinned to one core.
+    """
+    from quadteleop.gait.controller import DEFAULT_GAIT
+    from quadteleop.sim.backend import PybulletBackend
+    from quadteleop.sim.walk import run_walk
+
+    _pin_one_core()
+    gait = gait or DEFAULT_GAIT
+    out: dict = {"gait": gait, "seconds": seconds, "cells": [list(c) for c in SOLVER_CELLS],
+                 "settings": {}}
+    for label, outer, inner in SOLVER_SETTINGS:
+        rows, physics, ticks = [], 0.0, 0
+        for v, r in SOLVER_CELLS:
+            with PybulletBackend(profile=True, solver_iterations=outer,
+                                 solver_inner_iterations=inner) as sim:
+                m = run_walk(v, r, seconds, gait=gait, backend=sim)
+                physics += sim.physics_seconds
+                ticks += round(sim.read_state().t / sim.control_dt)
+            rows.append({k: m["measured"][k] for k in SOLVER_METRICS})
+        out["settings"][label] = {
+            "iterations": outer,
+            "inner_iterations": inner,
+            "physics_us_per_control_period": physics / ticks * 1e6,
+            "walks": rows,
+        }
+    ref = out["settings"][SOLVER_SETTINGS[0][0]]["walks"]
+    for entry in out["settings"].values():
+        entry["mean_abs_error"] = {
+            k: sum(abs(w[k] - r0[k]) for w, r0 in zip(entry["walks"], ref)) / len(ref)
+            for k in SOLVER_METRICS
+        }
+    return out

@@ -1,4 +1,4 @@
-"""CLI: ``walk``, ``demo``, ``gait-grid``, ``gait-calibrate`` and ``bench sim-rtf``."""
+"""CLI: ``walk``, ``demo``, ``gait-grid``, ``gait-calibrate``, ``bench sim-rtf`` and ``bench sim-solver``."""
 
 from __future__ import annotations
 
@@ -44,6 +44,12 @@ def register_bench(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per case")
     b.add_argument("--json", action="store_true")
     b.set_defaults(handler=_bench)
+    s = sub.add_parser("sim-solver",
+                       help="solver settings against a 50-iteration reference (gait and cost)")
+    s.add_argument("--seconds", type=float, default=5.0, help="walking time per cell")
+    s.add_argument("--gait", default=None, help="as for walk")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(handler=_bench_solver)
 
 
 def _walk(args: argparse.Namespace) -> int:
@@ -97,6 +103,23 @@ def _bench(args: argparse.Namespace) -> int:
     else:
         for k, v in out.items():
             print(f"{k:>28}: {v:.2f}" if isinstance(v, float) else f"{k:>28}: {v}")
+    return 0
+
+
+def _bench_solver(args: argparse.Namespace) -> int:
+    from quadteleop.sim.bench import SOLVER_METRICS, solver_convergence
+
+    out = solver_convergence(args.seconds, args.gait)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"gait {out['gait']}, {out['seconds']:g} s walks at (v, r) = "
+          + ", ".join(f"({v:g}, {r:g})" for v, r in out["cells"]))
+    print("mean |error| against the first setting:")
+    print(f"{'setting':>8} {'physics us/tick':>16} " + " ".join(f"{k:>16}" for k in SOLVER_METRICS))
+    for label, e in out["settings"].items():
+        err = " ".join(f"{e['mean_abs_error'][k]:16.4f}" for k in SOLVER_METRICS)
+        print(f"{label:>8} {e['physics_us_per_control_period']:16.1f} {err}")
     return 0
 
 
