@@ -8,6 +8,7 @@ import pytest
 from quadteleop.cli import main
 from quadteleop.demos import (
     DT_S,
+    ExpertStyle,
     FormatError,
     Pair,
     Take,
@@ -84,9 +85,10 @@ def test_to_max_sets_r_at_once_and_raises_v_gradually():
 
 def test_halt_lowers_v_exponentially_and_r_gradually():
     p = make_manoeuvre("halt", v=1.0, r=1.0, t_event_s=1.0, rise_s=0.0)
-    v1, r1 = _at(p, 1.15)
-    assert v1 == pytest.approx(np.exp(-1.0), abs=0.05)  # one time constant (0.15 s)
-    assert r1 == pytest.approx(0.7, abs=0.05)  # linear over 0.5 s
+    style = ExpertStyle()
+    v1, r1 = _at(p, 1.0 + style.v_tau_s)
+    assert v1 == pytest.approx(np.exp(-1.0), abs=0.05)  # one time constant
+    assert r1 == pytest.approx(1.0 - style.v_tau_s / style.r_ramp_s, abs=0.05)  # linear ramp
     assert abs(_at(p, 3.0)).max() < 1e-3
 
 
@@ -94,7 +96,8 @@ def test_reversal_dips_v_while_r_crosses():
     p = make_manoeuvre("reversal", v=0.8, r=1.0, t_event_s=1.0, rise_s=0.0)
     e = p.expert.as_array()
     i = int(np.argmin(e[:, 0]))
-    assert e[i, 0] < 0.5 and abs(e[i, 1]) < 0.3
+    depth = ExpertStyle().dip_depth
+    assert e[i, 0] == pytest.approx(0.8 * (1 - depth), abs=0.02) and abs(e[i, 1]) < 0.3
     assert _at(p, 3.0) == pytest.approx([0.8, -1.0])
 
 

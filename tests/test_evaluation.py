@@ -46,7 +46,10 @@ def test_reversal_case_novice_steps_and_expert_dips():
     k = round(c.t_event_s / DT_S)
     assert c.novice[k + 1, 1] == pytest.approx(-1.0)  # the novice flips r at once
     assert c.expert[k + 1, 1] > -0.5  # the expert ramps it
-    assert c.expert[k:, 0].min() < 0.6  # and dips v
+    from quadteleop.demos import ExpertStyle
+
+    depth = ExpertStyle().dip_depth
+    assert c.expert[k:, 0].min() == pytest.approx(1.0 - depth, abs=0.02)  # and dips v
 
 
 def test_random_suite_is_deterministic_per_seed():
@@ -154,6 +157,24 @@ def test_unknown_source_and_missing_expert_are_rejected():
     no_expert = Case(c.name, c.manoeuvre, c.novice, None, c.t_event_s, c.start, c.target)
     with pytest.raises(ValueError):
         run_suite([no_expert], ["expert"], workers=1)
+
+
+def test_expert_style_study_changes_only_the_expert_series():
+    from quadteleop.demos import ExpertStyle
+
+    base = get_suite("tiny")
+    slow = get_suite("tiny", style=ExpertStyle(r_ramp_s=0.3, dip_depth=0.6))
+    for a, b in zip(base, slow):
+        np.testing.assert_array_equal(a.novice, b.novice)
+    rev_a, rev_b = base[1], slow[1]  # the reversal
+    assert not np.allclose(rev_a.expert, rev_b.expert)
+    k = int(round(rev_a.t_event_s / DT_S))
+    assert rev_b.expert[k:, 0].min() < rev_a.expert[k:, 0].min()  # the deeper dip
+    with pytest.raises(ValueError, match="unknown expert style"):
+        run_suite("tiny", ["expert"], workers=1, expert_style={"ramp": 1.0})
+    from quadteleop.cli import main
+
+    assert main(["eval", "--suite", "tiny", "--expert-style", "dip_depth"]) == 2
 
 
 def _short_case() -> Case:
@@ -278,3 +299,19 @@ def test_claims_arithmetic_on_hand_made_results():
     rows = summarise(_fake_results()).rows
     assert rows[1]["source"] == "learned" and rows[1]["unreached"] == 1
     assert rows[1]["time_to_target_s"] == pytest.approx(0.9)
+
+
+def test_smoother_scale_and_sweep_on_the_tiny_suite():
+    from quadteleop.evaluation.runner import make_filter
+    from quadteleop.evaluation.sweep import smoother_sweep, sweep_markdown
+
+    half = make_filter("smoother", smoother_scale=0.5)
+    full = make_filter("smoother")
+    assert half.max_accel == tuple(a / 2 for a in full.max_accel)
+    with pytest.raises(ValueError, match="positive"):
+        make_filter("smoother", smoother_scale=0.0)
+    out = smoother_sweep([1.0, 0.3], suite="tiny", workers=1)
+    fast, slow = out["smoother"]
+    assert slow["time_to_target_s"] > fast["time_to_target_s"]  # a gentler smoother is slower
+    assert out["learned"]["runs"] == fast["runs"] == 2
+    assert "learned" in sweep_markdown(out)

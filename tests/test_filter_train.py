@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from quadteleop.cli import main
-from quadteleop.demos import make_manoeuvre, write_pair_csv
+from quadteleop.demos import ExpertStyle, make_manoeuvre, write_pair_csv
 from quadteleop.filter import evaluate, full_window_outputs, train_filter
 from quadteleop.filter.model_io import load_model
 from quadteleop.filter.networks import build_network
@@ -102,8 +102,10 @@ def test_train_rejects_bad_input(tmp_path):
 def test_linear_filter_peaks_on_the_mirrored_reversal_while_the_network_dips():
     """Section V-B: a linear filter fitted on r: +1 -> -1 (with the expert's v dip)
     raises v on r: -1 -> +1; the proposed network dips on both."""
-    fit = make_manoeuvre("reversal", v=0.8, r=1.0)
-    mirror = make_manoeuvre("reversal", v=0.8, r=-1.0)
+    # a pronounced dip (60 % over 0.6 s, r over 0.5 s) makes the asymmetry plain
+    deep = ExpertStyle(r_ramp_s=0.5, dip_s=0.6, dip_depth=0.6)
+    fit = make_manoeuvre("reversal", v=0.8, r=1.0, style=deep)
+    mirror = make_manoeuvre("reversal", v=0.8, r=-1.0, style=deep)
     assert fit.expert.v.min() < 0.4  # the expert dips
 
     lin = train_filter([fit], arch="linear").model

@@ -42,9 +42,11 @@ class ExpertStyle:
 
     v_rise_s: float = 0.8
     v_tau_s: float = 0.15
-    r_ramp_s: float = 0.5
-    dip_s: float = 0.6
-    dip_depth: float = 0.6
+    #: r reversal and easing off: 1.2 s (an earlier 0.5 s reversal with a 60 % dip over 0.6 s
+    #: proved no more stable in the simulator than an abrupt flip; docs/evaluation.md)
+    r_ramp_s: float = 1.2
+    dip_s: float = 1.0
+    dip_depth: float = 0.3
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -1,4 +1,4 @@
-"""CLI: ``quadteleop eval`` and ``quadteleop bench eval-paper`` (thin wrappers over the library)."""
+"""CLI: ``quadteleop eval``, ``bench eval-paper`` and ``bench eval-smoother-sweep`` (thin wrappers)."""
 
 from __future__ import annotations
 
@@ -52,6 +52,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="sensitivity study: motor PD stiffness, N m/rad (default: 60)",
     )
+    p.add_argument(
+        "--expert-style",
+        default=None,
+        metavar="FIELD=VALUE,...",
+        help="study of the expert: replace scripted-expert style fields, e.g. "
+        "r_ramp_s=0.5,dip_s=0.6,dip_depth=0.6 (default: the shipped style)",
+    )
+    p.add_argument(
+        "--smoother-scale",
+        type=float,
+        default=1.0,
+        help="multiply the smoother's rate limits (default 1: RateLimiter's defaults)",
+    )
     p.add_argument("--out", default=None, help="write report.md, results.json and PNGs here")
     p.add_argument("--json", action="store_true", help="print the results JSON to stdout")
     p.set_defaults(handler=_eval)
@@ -65,6 +78,15 @@ def register_bench(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--budget", type=float, default=300.0, help="wall-time budget (s)")
     b.add_argument("--json", action="store_true")
     b.set_defaults(handler=_bench)
+    w = sub.add_parser(
+        "eval-smoother-sweep",
+        help="learned filter against the smoother at several rate limits (paper suite)",
+    )
+    w.add_argument("--scales", default="1,0.7,0.5,0.35,0.25",
+                   help="comma-separated multipliers of the smoother's rate limits")
+    w.add_argument("--workers", type=int, default=None)
+    w.add_argument("--json", action="store_true")
+    w.set_defaults(handler=_bench_sweep)
 
 
 def _progress(done: int, total: int) -> None:
@@ -73,6 +95,21 @@ def _progress(done: int, total: int) -> None:
 
 def _sources(text: str) -> list[str]:
     return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def _expert_style(text: str | None) -> dict | None:
+    if not text:
+        return None
+    out = {}
+    for item in text.split(","):
+        key, sep, val = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[key.strip()] = float(val)
+        except ValueError:
+            raise ValueError(f"--expert-style wants FIELD=NUMBER, got {item!r}") from None
+    return out
 
 
 def _sim_options(args: argparse.Namespace) -> dict:
@@ -94,6 +131,8 @@ def _eval(args: argparse.Namespace) -> int:
         gait=args.gait,
         sim=_sim_options(args),
         cases=args.cases,
+        expert_style=_expert_style(args.expert_style),
+        smoother_scale=args.smoother_scale,
     )
     command = (
         "quadteleop " + " ".join(shlex.quote(a) for a in sys.argv[1:])
@@ -144,3 +183,15 @@ def _bench(args: argparse.Namespace) -> int:
         for k, v in out.items():
             print(f"{k:>16}: {v:.2f}" if isinstance(v, float) else f"{k:>16}: {v}")
     return 0 if out["within_budget"] else 1
+
+
+def _bench_sweep(args: argparse.Namespace) -> int:
+    from .sweep import smoother_sweep, sweep_markdown
+
+    try:
+        scales = [float(x) for x in args.scales.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"--scales wants comma-separated numbers, got {args.scales!r}") from None
+    out = smoother_sweep(scales, workers=args.workers, progress=_progress)
+    print(json.dumps(out) if args.json else sweep_markdown(out))
+    return 0

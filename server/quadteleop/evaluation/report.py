@@ -442,6 +442,8 @@ def report_markdown(results: dict, command: str | None = None, figures: list[str
         lines.append(f"- **simulator changed for a sensitivity study**: {meta['sim']}")
     if meta.get("case_filter"):
         lines.append(f"- cases matching `{meta['case_filter']}` only")
+    if meta.get("expert_style"):
+        lines.append(f"- **scripted expert's style changed for a study**: {meta['expert_style']}")
     if filt:
         lines.append(
             f"- learned filter: `{filt.get('model')}` (arch {filt.get('arch')}"

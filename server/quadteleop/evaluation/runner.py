@@ -54,8 +54,11 @@ REF_RAMP_S, REF_HOLD_S, REF_MEASURE_S = 1.5, 3.0, 2.0
 _worker: dict = {}
 
 
-def make_filter(source: str, model: str | None = None):
-    """The command filter a source puts between the command series and the controller."""
+def make_filter(source: str, model: str | None = None, smoother_scale: float = 1.0):
+    """The command filter a source puts between the command series and the controller.
+
+    ``smoother_scale`` multiplies the smoother's rate limits (< 1: a gentler smoother).
+    """
     from quadteleop.filter import LowPassFilter, PassThrough, RateLimiter, load_filter
 
     if source in ("raw", "expert"):
@@ -63,7 +66,13 @@ def make_filter(source: str, model: str | None = None):
     if source == "learned":
         return load_filter(model or "default")
     if source == "smoother":
-        return RateLimiter()
+        if not (math.isfinite(smoother_scale) and smoother_scale > 0):
+            raise ValueError(f"smoother scale must be a positive number, got {smoother_scale!r}")
+        base = RateLimiter()
+        return RateLimiter(
+            max_accel=tuple(a * smoother_scale for a in base.max_accel),
+            max_decel=tuple(d * smoother_scale for d in base.max_decel),
+        )
     if source == "lowpass":
         return LowPassFilter(0.2)
     raise ValueError(f"unknown source {source!r}; choose from {', '.join(SOURCES)}")
@@ -197,7 +206,9 @@ def reference_walk(v: float, r: float, controller, backend) -> dict:
 
 
 # -- worker side ------------------------------------------------------------------------------
-def _init_worker(gait: str | None, model: str | None, sim: dict | None = None) -> None:
+def _init_worker(
+    gait: str | None, model: str | None, sim: dict | None = None, smoother_scale: float = 1.0
+) -> None:
     try:
         import torch
 
@@ -211,13 +222,14 @@ def _init_worker(gait: str | None, model: str | None, sim: dict | None = None) -
     _worker["backend"] = PybulletBackend(**(sim or {}))
     _worker["controller"] = GaitController(gait or DEFAULT_GAIT)
     _worker["model"] = model
+    _worker["smoother_scale"] = smoother_scale
     _worker["filters"] = {}
 
 
 def _filter_for(source: str):
     filters = _worker["filters"]
     if source not in filters:
-        filters[source] = make_filter(source, _worker["model"])
+        filters[source] = make_filter(source, _worker["model"], _worker["smoother_scale"])
     return filters[source]
 
 
@@ -252,6 +264,8 @@ def run_suite(
     gait: str | None = None,
     sim: dict | None = None,
     cases: str | None = None,
+    expert_style: dict | None = None,
+    smoother_scale: float = 1.0,
 ) -> dict:
     """Run every case of ``suite`` for every source in the simulator; returns the results.
 
@@ -262,7 +276,10 @@ def run_suite(
     each run; ``gait``: gait library (default ``DEFAULT_GAIT``); ``sim``: keyword
     arguments for :class:`~quadteleop.sim.PybulletBackend` (``friction``,
     ``torque_limit``, ``kp``, ``kd``; default: the simulator's own values); ``cases``:
-    a regular expression, keep only the cases whose name it matches.
+    a regular expression, keep only the cases whose name it matches; ``expert_style``:
+    fields of :class:`~quadteleop.demos.ExpertStyle` that replace the scripted expert's
+    defaults when the suite is built by name (a study of the expert itself);
+    ``smoother_scale``: multiplies the smoother's rate limits.
 
     The result is a JSON-able dict (except the per-tick ``series`` of each run, numpy-free
     lists too): ``{"meta": ..., "references": [...], "runs": [{"case", "source",
@@ -272,7 +289,18 @@ def run_suite(
 
     suite_name = suite if isinstance(suite, str) else "custom"
     pattern = cases
-    cases = get_suite(suite, seed) if isinstance(suite, str) else list(suite)
+    style = None
+    if expert_style:
+        from dataclasses import fields
+
+        from quadteleop.demos import ExpertStyle
+
+        known = {f.name for f in fields(ExpertStyle)}
+        bad = sorted(set(expert_style) - known)
+        if bad:
+            raise ValueError(f"unknown expert style field(s) {bad}; known: {sorted(known)}")
+        style = ExpertStyle(**{k: float(v) for k, v in expert_style.items()})
+    cases = get_suite(suite, seed, style) if isinstance(suite, str) else list(suite)
     if pattern:
         import re
 
@@ -285,6 +313,8 @@ def run_suite(
             raise ValueError(f"unknown source {s!r}; choose from {', '.join(SOURCES)}")
     if "expert" in sources and any(c.expert is None for c in cases):
         raise ValueError("the expert source needs cases with an expert series")
+    if "smoother" in sources:  # fail early on a bad scale
+        make_filter("smoother", smoother_scale=smoother_scale)
     filt_card = None
     if "learned" in sources:  # fail early, in this process, if the model is missing or broken
         f = make_filter("learned", model)
@@ -308,7 +338,7 @@ def run_suite(
     outs: list[dict] = []
     wall0 = time.perf_counter()
     if workers == 1:
-        _init_worker(gait, model, sim)
+        _init_worker(gait, model, sim, smoother_scale)
         try:
             for k, job in enumerate(jobs):
                 outs.append(_run_job(job))
@@ -319,7 +349,7 @@ def run_suite(
             _worker.clear()
     else:
         ctx = mp.get_context("fork")
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(gait, model, sim)) as pool:
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(gait, model, sim, smoother_scale)) as pool:
             for k, res in enumerate(pool.imap(_run_job, jobs, chunksize=1)):
                 outs.append(res)
                 if progress:
@@ -347,6 +377,8 @@ def run_suite(
         "gait": gait or DEFAULT_GAIT,
         "sim": dict(sim or {}),
         "case_filter": pattern,
+        "expert_style": style.to_dict() if style is not None else None,
+        "smoother_scale": smoother_scale,
         "filter": filt_card,
         "workers": workers,
         "cases": len(cases),

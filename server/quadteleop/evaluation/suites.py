@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadteleop.demos import DT_S, make_manoeuvre
-from quadteleop.demos.expert import expert_response, novice_steps
+from quadteleop.demos.expert import ExpertStyle, expert_response, novice_steps
 
 #: Paper suite amplitudes (v̂, r̂) of the manoeuvres.
 PAPER_AMPLITUDES: tuple[tuple[float, float], ...] = ((1.0, 1.0), (1.0, -1.0), (0.6, 0.6))
@@ -119,12 +119,13 @@ def manoeuvre_case(
     rise_s: float = 0.0,
     after_event_s: float = AFTER_EVENT_S,
     phase_s: float = 0.0,
+    style: ExpertStyle | None = None,
 ) -> Case:
     """One paper manoeuvre as a :class:`Case` (built with :func:`quadteleop.demos.make_manoeuvre`).
 
     ``rise_s``: the novice's rise time; ``phase_s``: extra lead-in hold before a manoeuvre
     from motion (shifts the event within the trot cycle); ``after_event_s``: run length
-    after the event.
+    after the event; ``style``: the scripted expert's style (default :class:`ExpertStyle`).
     """
     lead = STAND_S if manoeuvre == "to_max" else 0.0
     pair = make_manoeuvre(
@@ -134,6 +135,7 @@ def manoeuvre_case(
         t_event_s=lead if lead > 0 else 0.0,
         duration_s=lead + after_event_s,
         rise_s=max(rise_s, 1e-9),
+        style=style,
     )
     nov = np.stack([pair.novice.v, pair.novice.r], axis=1)
     exp = np.stack([pair.expert.v, pair.expert.r], axis=1)
@@ -165,11 +167,12 @@ def paper_suite(
     amplitudes: tuple[tuple[float, float], ...] = PAPER_AMPLITUDES,
     rises_s: tuple[float, ...] = PAPER_RISES_S,
     phases_s: tuple[float, ...] = PAPER_PHASES_S,
+    style: ExpertStyle | None = None,
 ) -> list[Case]:
     """The paper's three manoeuvres at each amplitude and novice rise time (and, for the
     manoeuvres from motion, each event phase)."""
     return [
-        manoeuvre_case(m, v, r, rise, phase_s=ph)
+        manoeuvre_case(m, v, r, rise, phase_s=ph, style=style)
         for m in ("to_max", "halt", "reversal")
         for v, r in amplitudes
         for rise in rises_s
@@ -177,7 +180,9 @@ def paper_suite(
     ]
 
 
-def random_suite(seed: int = 0, n: int = RANDOM_CASES) -> list[Case]:
+def random_suite(
+    seed: int = 0, n: int = RANDOM_CASES, style: ExpertStyle | None = None
+) -> list[Case]:
     """``n`` random novice sequences from rest (see the module docstring); deterministic."""
     rng = np.random.default_rng(seed)
     cases = []
@@ -204,7 +209,7 @@ def random_suite(seed: int = 0, n: int = RANDOM_CASES) -> list[Case]:
             t += float(rng.uniform(1.4, 2.4))
         n_samples = int(round((t + 0.6) / DT_S))
         nov = novice_steps(events, n_samples, rise_s=rises)
-        exp = expert_response(nov)
+        exp = expert_response(nov, style)
         cases.append(
             Case(
                 f"random_s{seed}_{i:02d}",
@@ -221,20 +226,20 @@ def random_suite(seed: int = 0, n: int = RANDOM_CASES) -> list[Case]:
     return cases
 
 
-def tiny_suite() -> list[Case]:
+def tiny_suite(style: ExpertStyle | None = None) -> list[Case]:
     """Two short cases for tests: a to_max and a reversal, 1.5 s after the event."""
     return [
-        manoeuvre_case("to_max", 1.0, 1.0, 0.0, after_event_s=1.5),
-        manoeuvre_case("reversal", 0.6, 0.6, 0.0, after_event_s=1.5),
+        manoeuvre_case("to_max", 1.0, 1.0, 0.0, after_event_s=1.5, style=style),
+        manoeuvre_case("reversal", 0.6, 0.6, 0.0, after_event_s=1.5, style=style),
     ]
 
 
-def get_suite(name: str, seed: int = 0) -> list[Case]:
-    """A suite by name: ``paper`` | ``random`` | ``tiny``."""
+def get_suite(name: str, seed: int = 0, style: ExpertStyle | None = None) -> list[Case]:
+    """A suite by name: ``paper`` | ``random`` | ``tiny``; ``style``: the expert's style."""
     if name == "paper":
-        return paper_suite()
+        return paper_suite(style=style)
     if name == "random":
-        return random_suite(seed)
+        return random_suite(seed, style=style)
     if name == "tiny":
-        return tiny_suite()
+        return tiny_suite(style)
     raise ValueError(f"unknown suite {name!r}; choose from {', '.join(SUITES)}")

@@ -22,7 +22,7 @@ def _learn_args(p: argparse.ArgumentParser) -> None:
         "--iterations",
         type=int,
         default=None,
-        help="ARS iterations per cell (seed cells: 3x); default 5",
+        help="ARS iterations per cell (seed cells: 3x); default 12",
     )
     p.add_argument("--workers", type=int, default=None, help="rollout processes (default: cores)")
     p.add_argument(

@@ -236,7 +236,8 @@ class RayPool:
 class LearnConfig:
     """Settings of a run; a checkpoint is only resumed with the same settings."""
 
-    iterations: int = 5
+    #: 12 per cell fits all 100 cells in the 20-minute budget on 2 idle cores (docs/gaitlearn.md)
+    iterations: int = 12
     seed_factor: int = 3
     seed: int = 0
     spec: RolloutSpec = field(default_factory=RolloutSpec)
