@@ -315,3 +315,23 @@ def test_smoother_scale_and_sweep_on_the_tiny_suite():
     assert slow["time_to_target_s"] > fast["time_to_target_s"]  # a gentler smoother is slower
     assert out["learned"]["runs"] == fast["runs"] == 2
     assert "learned" in sweep_markdown(out)
+
+
+def test_a_fall_in_the_lead_in_is_measured_from_the_fall():
+    from quadteleop.evaluation.metrics import run_metrics
+
+    k_fall = 150  # the event is at tick 300; the robot fell at tick 150 and the run stopped
+    roll = np.zeros(k_fall + 1)
+    roll[-1] = 0.65
+    series = {
+        "t": list(0.005 * np.arange(1, k_fall + 2)),
+        "roll": list(roll), "pitch": list(0.5 * roll),
+        "forward": [0.0] * (k_fall + 1), "yaw_rate": [0.0] * (k_fall + 1),
+        "lin_vel": [(0.0, 0.0, 0.0)] * (k_fall + 1), "peak_torque": [1.0] * (k_fall + 1),
+        "saturated": [False] * (k_fall + 1), "slip": [0.0] * (k_fall + 1),
+        "cmd_out": [(0.0, 0.0)] * (k_fall + 1), "expert_cmd": None, "fall_index": k_fall,
+    }
+    info = {"t_event_s": 300 * 0.005, "manoeuvre": "halt", "target": (0.0, 0.0)}
+    m = run_metrics(series, info, None, 0.005)
+    assert m["fell"] and m["fall_time_s"] < 0
+    assert m["peak_roll_rad"] == pytest.approx(0.65) and m["peak_pitch_rad"] == pytest.approx(0.325)

@@ -86,10 +86,15 @@ def time_to_target(
 
 
 def run_metrics(series: dict, case_info: dict, ref: dict | None, dt: float) -> dict:
-    """Metrics of one run from its per-tick ``series`` (see :mod:`.runner`)."""
+    """Metrics of one run from its per-tick ``series`` (see :mod:`.runner`).
+
+    Measured from the event on; a run that fell before the event (in the lead-in) is
+    measured from its fall, so its peaks show the fall instead of being empty.
+    """
     t = np.asarray(series["t"])
     k0 = int(round(case_info["t_event_s"] / dt))
-    s = slice(k0, None)
+    fall = series["fall_index"]
+    s = slice(k0 if fall is None else min(k0, fall), None)
     roll = np.abs(np.asarray(series["roll"])[s])
     pitch = np.abs(np.asarray(series["pitch"])[s])
     fwd = moving_average(series["forward"], int(round(SPEED_SMOOTH_S / dt)))

@@ -156,7 +156,7 @@ def check_claims(results: dict, manoeuvre: str | None = None) -> list[dict]:
                 if speed_up is not None and moving != speed_up:
                     continue
                 va, vb = per[a]["metrics"][key], per[b]["metrics"][key]
-                if va is not None and vb is not None:
+                if va is not None and vb is not None and math.isfinite(va) and math.isfinite(vb):
                     out.append((va, vb))
         return out
 
@@ -188,7 +188,7 @@ def check_claims(results: dict, manoeuvre: str | None = None) -> list[dict]:
             if p:
                 la, ra = np.mean([a for a, _ in p]), np.mean([b for _, b in p])
                 red = 1.0 - la / ra if ra > 0 else 0.0
-                per_case = [1.0 - a / b for a, b in p if b > 0]
+                per_case = [1.0 - a / b for a, b in p if b > 0] or [float("nan")]
                 claims.append(
                     {
                         "claim": f"{src} vs raw: {label} cut"
