@@ -141,7 +141,11 @@ def test_summary_claims_and_report_files(tiny_results, tmp_path):
     claims = check_claims(tiny_results)
     assert claims and not any("learned" in c["claim"] for c in claims)
     assert all(c["met"] is None for c in claims)  # info rows only without a learned source
+    (tmp_path / "fig_stale_case.png").write_bytes(b"from an earlier report")
+    (tmp_path / "notes.png").write_bytes(b"not the report's")
     paths = write_report(tiny_results, tmp_path, command="quadteleop eval --suite tiny")
+    assert not (tmp_path / "fig_stale_case.png").exists()  # stale figures go
+    assert (tmp_path / "notes.png").exists()  # other files stay
     data = json.loads((tmp_path / "results.json").read_text())
     assert data["meta"]["command"] == "quadteleop eval --suite tiny"
     assert "series" not in data["runs"][0]

@@ -489,6 +489,9 @@ def write_report(results: dict, out_dir: str | Path, command: str | None = None)
     figs.append(plot_peaks(results, out / "fig_peaks.png").name)
     for name in representative_cases(results):
         figs.append(plot_case(results, name, out / f"fig_{name}.png").name)
+    for old in out.glob("fig_*.png"):  # figures of an earlier report in the same folder
+        if old.name not in figs:
+            old.unlink()
     md = report_markdown(results, command, figs)
     (out / "report.md").write_text(md, encoding="utf-8")
     (out / "summary.md").write_text(summarise(results).markdown() + "\n", encoding="utf-8")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -15,6 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="elliptic | bezier (unit weights) | learned | PATH to a library "
                         "(default: learned if shipped, else bezier)")
     p.add_argument("--gui", action="store_true", help="open the pybullet GUI")
+    p.add_argument("--friction", type=float, default=None,
+                   help="foot/ground friction for a sensitivity check (default 0.6)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_walk)
 
@@ -59,7 +62,9 @@ def _walk(args: argparse.Namespace) -> int:
     from quadteleop.sim.walk import run_walk
 
     check_command(args.v, args.r)
-    backend = PybulletBackend(gui=args.gui)
+    if args.friction is not None and not (args.friction > 0 and math.isfinite(args.friction)):
+        raise ValueError(f"--friction must be a positive number, got {args.friction}")
+    backend = PybulletBackend(gui=args.gui, friction=args.friction)
     try:
         out = run_walk(args.v, args.r, args.seconds, args.gait or DEFAULT_GAIT, backend=backend)
     finally:
