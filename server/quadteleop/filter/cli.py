@@ -200,33 +200,43 @@ def generalization_experiment(
                 f"{arch:9s} n={n:3d}  MSE over {n_demos} demos = {loss:.3e}  "
                 f"({len(res.train_losses)} epochs, {res.card['train_time_s']} s)"
             )
-    # symmetry case: fit on a +1 -> -1 r reversal at speed, test on -1 -> +1
-    fit = make_manoeuvre("reversal", v=0.8, r=1.0)
-    mirror = make_manoeuvre("reversal", v=0.8, r=-1.0)
-    sym = {}
-    for arch in ("linear", "proposed"):
-        res = train_filter([fit], arch=arch, epochs=min(epochs, 60), seed=seed)
-        out_fit = full_window_outputs(res.model, fit.novice.as_array())
-        out_mir = full_window_outputs(res.model, mirror.novice.as_array())
-        sym[arch] = {
-            "v_min_fit": float(out_fit[:, 0].min()),
-            "v_max_fit": float(out_fit[:, 0].max()),
-            "v_min_mirror": float(out_mir[:, 0].min()),
-            "v_max_mirror": float(out_mir[:, 0].max()),
-        }
-        log(
-            f"symmetry {arch:8s}: v on r +1->-1: min {sym[arch]['v_min_fit']:.3f} max "
-            f"{sym[arch]['v_max_fit']:.3f}; on r -1->+1: min {sym[arch]['v_min_mirror']:.3f} "
-            f"max {sym[arch]['v_max_mirror']:.3f} (novice v = 0.8)"
-        )
+    # symmetry case (section V-B): fit on a +1 -> -1 r reversal at speed, test on -1 -> +1;
+    # with a pronounced dip (the paper's illustration) and with the shipped expert's style
+    from quadteleop.demos import ExpertStyle
+
+    cases = {"symmetry": ExpertStyle(r_ramp_s=0.5, dip_s=0.6, dip_depth=0.6),
+             "symmetry_shipped_style": ExpertStyle()}
+    sym_all: dict = {}
+    for key, style in cases.items():
+        fit = make_manoeuvre("reversal", v=0.8, r=1.0, style=style)
+        mirror = make_manoeuvre("reversal", v=0.8, r=-1.0, style=style)
+        sym = {"expert_v_min_fit": float(np.min(fit.expert.v))}
+        for arch in ("linear", "proposed"):
+            kw = {} if arch == "linear" else {"epochs": 25, "windows_per_epoch": 1024,
+                                              "min_epochs": 25}
+            res = train_filter([fit], arch=arch, seed=seed, **kw)
+            out_fit = full_window_outputs(res.model, fit.novice.as_array())
+            out_mir = full_window_outputs(res.model, mirror.novice.as_array())
+            sym[arch] = {
+                "v_min_fit": float(out_fit[:, 0].min()),
+                "v_max_fit": float(out_fit[:, 0].max()),
+                "v_min_mirror": float(out_mir[:, 0].min()),
+                "v_max_mirror": float(out_mir[:, 0].max()),
+            }
+            log(
+                f"{key} {arch:8s}: v on r +1->-1: min {sym[arch]['v_min_fit']:.3f} max "
+                f"{sym[arch]['v_max_fit']:.3f}; on r -1->+1: min {sym[arch]['v_min_mirror']:.3f} "
+                f"max {sym[arch]['v_max_mirror']:.3f} (novice v = 0.8, expert dips to "
+                f"{sym['expert_v_min_fit']:.3f})"
+            )
+        sym_all[key] = sym
     return {
         "base_pairs": [str(f) for f, _ in base],
         "n_demos": n_demos,
         "augmentation": "delay U(0, 1 s); per-channel scale U(0.3, 1) with random sign",
         "loss": "MSE, normalised units, over every sample of all demos",
         "table": table,
-        "symmetry": sym,
-        "expert_v_min_fit": float(np.min(fit.expert.v)),
+        **sym_all,
     }
 
 
