@@ -22,6 +22,7 @@ from quadteleop.evaluation import (
 from quadteleop.evaluation.metrics import moving_average
 from quadteleop.evaluation.report import check_claims, summarise, write_report
 from quadteleop.filter import DEFAULT_MODEL
+from quadteleop.sim import PybulletBackend
 
 
 # -- suites ------------------------------------------------------------------------------------
@@ -339,3 +340,11 @@ def test_a_fall_in_the_lead_in_is_measured_from_the_fall():
     m = run_metrics(series, info, None, 0.005)
     assert m["fell"] and m["fall_time_s"] < 0
     assert m["peak_roll_rad"] == pytest.approx(0.65) and m["peak_pitch_rad"] == pytest.approx(0.325)
+
+
+def test_bad_simulator_option_fails_before_the_pool_starts():
+    # a bad option raised in a worker initializer would make the pool respawn workers forever
+    with pytest.raises(ValueError, match="friction"):
+        run_suite("tiny", ["raw"], workers=2, sim={"friction": 0.0})
+    with pytest.raises(ValueError, match="torque_limit"):
+        PybulletBackend(torque_limit=-1.0)

@@ -313,6 +313,9 @@ def run_suite(
             raise ValueError(f"unknown source {s!r}; choose from {', '.join(SOURCES)}")
     if "expert" in sources and any(c.expert is None for c in cases):
         raise ValueError("the expert source needs cases with an expert series")
+    from quadteleop.sim.backend import check_options
+
+    check_options(**(sim or {}))  # fail here, not in a pool worker's initializer
     if "smoother" in sources:  # fail early on a bad scale
         make_filter("smoother", smoother_scale=smoother_scale)
     filt_card = None

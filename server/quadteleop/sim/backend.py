@@ -25,6 +25,7 @@ Example::
 
 from __future__ import annotations
 
+import math
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -52,6 +53,17 @@ SOLVER_ITERATIONS = 10
 SOLVER_INNER_ITERATIONS = 2
 
 
+def check_options(friction=None, torque_limit=None, solver_iterations=SOLVER_ITERATIONS,
+                  solver_inner_iterations=SOLVER_INNER_ITERATIONS, **_) -> None:
+    """Raise ``ValueError`` for backend options that make no physical sense (callers that
+    build backends in worker processes check here first, in their own process)."""
+    if int(solver_iterations) < 1 or int(solver_inner_iterations) < 1:
+        raise ValueError("solver iterations must be at least 1")
+    for name, val in (("friction", friction), ("torque_limit", torque_limit)):
+        if val is not None and not (math.isfinite(val) and val > 0):
+            raise ValueError(f"{name} must be a positive number, got {val}")
+
+
 @lru_cache(maxsize=4)
 def _urdf_path(params: Stoch2Params) -> Path:
     return write_urdf(None, params)
@@ -72,8 +84,9 @@ class PybulletBackend:
         solver_iterations: int = SOLVER_ITERATIONS,
         solver_inner_iterations: int = SOLVER_INNER_ITERATIONS,
     ) -> None:
-        if int(solver_iterations) < 1 or int(solver_inner_iterations) < 1:
-            raise ValueError("solver iterations must be at least 1")
+        check_options(friction=friction, torque_limit=torque_limit,
+                      solver_iterations=solver_iterations,
+                      solver_inner_iterations=solver_inner_iterations)
         self._solver = (int(solver_iterations), int(solver_inner_iterations))
         self.params = params
         self.control_dt = CONTROL_DT

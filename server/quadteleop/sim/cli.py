@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -62,8 +61,6 @@ def _walk(args: argparse.Namespace) -> int:
     from quadteleop.sim.walk import run_walk
 
     check_command(args.v, args.r)
-    if args.friction is not None and not (args.friction > 0 and math.isfinite(args.friction)):
-        raise ValueError(f"--friction must be a positive number, got {args.friction}")
     backend = PybulletBackend(gui=args.gui, friction=args.friction)
     try:
         out = run_walk(args.v, args.r, args.seconds, args.gait or DEFAULT_GAIT, backend=backend)
