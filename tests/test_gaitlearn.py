@@ -29,7 +29,14 @@ from quadteleop.gaitlearn.learn import (
     theta_from_weights,
     weights_from_theta,
 )
-from quadteleop.gaitlearn.objective import RolloutSpec, cell_library, rollout
+from quadteleop.gaitlearn.objective import (
+    TILT_SPEC,
+    RolloutSpec,
+    cell_library,
+    cost_against,
+    counted_steps,
+    rollout,
+)
 from quadteleop.sim.walk import WalkTrace, run_walk
 
 #: short rollouts for tests: 0.3 s stand, 1.4 s walk, the last 0.6 s counted
@@ -89,8 +96,11 @@ def test_short_run_lowers_J_below_the_start(tmp_path):
     assert rec["j_best"] < rec["j_start"]
     # independent rollouts of the learned and the starting (unit) weights confirm it
     meta = TrajectoryLibrary.load(UNIT_LIBRARY).meta
-    j_learned = rollout(np.asarray(rec["weights"]), 0.556, 0.111, FAST_SPEC, meta)["j"]
-    j_unit = rollout(np.ones((4, 6)), 0.556, 0.111, FAST_SPEC, meta)["j"]
+    ell = rollout(None, 0.556, 0.111, FAST_SPEC, meta)
+    j_learned = rollout(np.asarray(rec["weights"]), 0.556, 0.111, FAST_SPEC, meta, ref=ell)["j"]
+    j_unit = rollout(np.ones((4, 6)), 0.556, 0.111, FAST_SPEC, meta, ref=ell)["j"]
+    # (a worker reuses its backend; a fresh one agrees to ~1e-4)
+    assert j_learned == pytest.approx(rec["j_best"], rel=1e-3)
     assert rec["warm_start"] == "unit"
     assert j_learned < j_unit
     lib = TrajectoryLibrary.load(out)
@@ -99,6 +109,35 @@ def test_short_run_lowers_J_below_the_start(tmp_path):
     unit = TrajectoryLibrary.load(UNIT_LIBRARY)
     assert lib.stride_gain == unit.stride_gain and lib.turn_gain == unit.turn_gain
     assert np.allclose(lib.weights[0, 0], unit.weights[0, 0])  # untouched cell
+
+
+def test_relative_cost_measures_against_the_elliptic():
+    spec = RolloutSpec()
+    t = counted_steps(spec)
+    assert t == 500
+    ell = {"fell": False, "energy": 40.0, "roll_amplitude": 0.01, "pitch_amplitude": 0.02,
+           "speed_error": 0.05, "j": float("nan")}
+    base = spec.energy_weight + spec.roll_weight_rel + spec.pitch_weight_rel
+    # the elliptic against itself: the sum of the weights per counted step, no guard
+    assert cost_against(ell, ell, spec) == pytest.approx(base * t)
+    half = {**ell, "roll_amplitude": 0.005, "pitch_amplitude": 0.01}
+    rocking = spec.roll_weight_rel + spec.pitch_weight_rel
+    assert cost_against(half, ell, spec) == pytest.approx((base - rocking / 2) * t)
+    slow = {**ell, "speed_error": 0.25}  # 10 % past the 15 % margin
+    assert cost_against(slow, ell, spec) == pytest.approx(
+        base * t + spec.speed_penalty * t * 0.10
+    )
+    fell = {**ell, "fell": True, "j": 7.0}
+    assert cost_against(fell, ell, spec) == 7.0
+    with pytest.raises(ValueError, match="elliptic reference"):
+        cost_against(ell, {**ell, "roll_amplitude": float("nan")}, spec)
+    # a flat elliptic (amplitude under 1 mrad) is floored, not divided by zero
+    tiny = {**ell, "roll_amplitude": 0.0}
+    assert np.isfinite(cost_against(ell, tiny, spec))
+    # the older objectives need no reference
+    assert cost_against({**ell, "j": 3.0}, ell, TILT_SPEC) == 3.0
+    with pytest.raises(ValueError, match="objective"):
+        RolloutSpec(objective="fast")
 
 
 def test_mirrored_library_cells():

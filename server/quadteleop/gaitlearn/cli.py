@@ -36,11 +36,12 @@ def _learn_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--objective",
-        choices=("tilt", "paper"),
-        default="tilt",
-        help="tilt: the default cost (tilt terms ×500, pitch weight 0.2, tilt about "
-        "the mean); paper: Σ E + 0.1|φ| + 0.05|ψ| as printed (both keep the "
-        "speed and fall guards)",
+        choices=("relative", "tilt", "paper"),
+        default="relative",
+        help="relative (default): energy and roll and pitch amplitude, each against the "
+        "elliptic gait in the same cell, 2.5 s counted; tilt: the previous cost (tilt "
+        "terms ×500, pitch weight 0.2, tilt about the mean, 1.2 s counted); paper: "
+        "Σ E + 0.1|φ| + 0.05|ψ| as printed (all keep the speed and fall guards)",
     )
     p.add_argument(
         "--base",
@@ -86,11 +87,10 @@ def register_bench(sub: argparse._SubParsersAction) -> None:
 
 def _make(args: argparse.Namespace):
     from quadteleop.gaitlearn.learn import LearnConfig, LocalPool, RayPool, parse_cells
-    from quadteleop.gaitlearn.objective import PAPER_SPEC, RolloutSpec
+    from quadteleop.gaitlearn.objective import PAPER_SPEC, TILT_SPEC, RolloutSpec
 
-    config = LearnConfig(
-        seed=args.seed, spec=PAPER_SPEC if args.objective == "paper" else RolloutSpec()
-    )
+    specs = {"paper": PAPER_SPEC, "tilt": TILT_SPEC, "relative": RolloutSpec()}
+    config = LearnConfig(seed=args.seed, spec=specs[args.objective])
     if args.iterations is not None:
         config.iterations = args.iterations
     if args.ray is not None:

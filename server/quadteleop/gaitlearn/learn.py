@@ -37,7 +37,7 @@ from quadteleop.fileio import atomic_write_json, default_workers
 from quadteleop.gait.controller import UNIT_LIBRARY
 from quadteleop.gait.library import GRID_R, GRID_V, MIRROR_LEGS, N_WEIGHTS, TrajectoryLibrary
 from quadteleop.gaitlearn.ars import ARS, ARSConfig
-from quadteleop.gaitlearn.objective import N_LEGS, RolloutSpec, rollout
+from quadteleop.gaitlearn.objective import N_LEGS, RolloutSpec, cost_against, rollout
 
 CKPT_FORMAT = "quadteleop-gaitlearn-checkpoint"
 N_THETA = N_LEGS * (N_WEIGHTS - 1)
@@ -251,6 +251,7 @@ class LearnConfig:
             "spec": self.spec.as_dict(),
             "ars": self.ars.as_dict(),
             "parameters": "per-leg log w1..w5, w0 = 1 (20)",
+            "objective": self.spec.objective,
         }
 
 
@@ -349,6 +350,8 @@ def learn_library(
         atomic_write_json(ck_path, state)
 
     def evaluate(points: Sequence[np.ndarray | None], v: float, r: float) -> list[dict]:
+        """Rollouts of ``points`` (None: the elliptic), each ``j`` scored against the cell's
+        elliptic rollout (the current cell's, or the first point's when that is None)."""
         jobs = [
             (None if p is None else weights_from_theta(p).tolist(), v, r, spec_d, meta)
             for p in points
@@ -356,6 +359,11 @@ def learn_library(
         res = pool.map(jobs)
         state["rollouts"] += len(jobs)
         cur = state.get("current")
+        ref = res[0] if points[0] is None else (cur or {}).get("elliptic")
+        if ref is None:
+            raise RuntimeError("no elliptic reference for this cell")
+        for x in res:
+            x["j"] = cost_against(x, ref, config.spec)
         if cur is not None:
             cur["rollouts"] = cur.get("rollouts", 0) + len(jobs)
             for p, x in zip(points, res):  # the measurements of the best point so far

@@ -1,12 +1,12 @@
 """The trajectory objective J: one simulated rollout of a cell's Bézier weights → a cost.
 
 Rollout (:class:`RolloutSpec`): pybullet backend reset, ``stand_seconds`` = 0.5 s of
-standing, then ``walk_seconds`` = 3.2 s at the cell's constant command (v̂, r̂), through the
+standing, then ``walk_seconds`` = 4.5 s at the cell's constant command (v̂, r̂), through the
 same :func:`quadteleop.sim.walk.run_walk` and :class:`~quadteleop.gait.controller.GaitController`
 that ``quadteleop walk`` uses, with the stride/turn calibration of the base library
 (``models/gait/unit.json``) held fixed. The first ``skip_seconds`` = 2 s of walking (the
 start-up transient; ``quadteleop walk`` also measures from 2 s on) do not count; the remaining
-T = 240 control steps (5 ms, 1.2 s = 3 trot cycles) do.
+T = 500 control steps (5 ms, 2.5 s = 6 trot cycles) do.
 
 Paper's cost (section II-C), reported as ``j_paper``::
 
@@ -14,20 +14,30 @@ Paper's cost (section II-C), reported as ``j_paper``::
 
 E_t the motor energy Σ|ω τ| Δt of control step t (J), φ roll and ψ pitch (rad).
 
-The cost ARS minimises (``j``) differs in three documented ways:
+The cost ARS minimises (``j``) is chosen by ``RolloutSpec.objective``:
 
-* **tilt weight** ``tilt_gain`` (default 500) and pitch weight 0.2 (paper 0.05): E_t is
-  ≈ 0.15–0.3 J per step while 0.1|φ| ≈ 0.001, so J_paper is in effect energy alone and does
-  not buy the rocking reduction the paper reports. The tilt terms are multiplied by
-  ``tilt_gain`` so that they weigh as much as the energy, and pitch, the harder of the two to
-  reduce, weighs twice roll (see docs/gaitlearn.md for the comparison runs);
-* **tilt about the mean**: |φ_t − φ̄| and |ψ_t − ψ̄| (φ̄, ψ̄ the means over the counted steps)
-  when ``about_mean`` is True (default): rocking is the oscillation, a constant lean of the
-  body is not (``about_mean=False`` gives the paper's absolute angles);
-* **guards** the paper's cost lacks: a speed guard, ``speed_penalty · T · excess`` where
-  ``excess = max(0, |v_meas − v_cmd| / |v_cmd| − speed_margin)`` (margin 0.15, inside the 25 %
-  the issue allows), so that a shape which stalls or overshoots cannot win; and a fall
-  penalty, ``fall_penalty · T · (2 − survived fraction)``, worse than any walking rollout.
+* ``"relative"`` (default): the paper's three terms, each measured against the elliptic
+  gait in the same cell and rollout (``ref``, the elliptic rollout's measurements)::
+
+      J = T · ( 0.5 E/E_ell + 1.0 A_φ/A_φ,ell + 1.0 A_ψ/A_ψ,ell ) + guards
+
+  A the rocking amplitude (half the peak-to-peak of roll or pitch over the counted steps),
+  E the energy summed over them. Why not the paper's weights: E_t is ≈ 0.15–0.3 J per step
+  while 0.1|φ| ≈ 0.001, so J_paper is in effect energy alone and does not buy the rocking
+  reduction the paper reports; and the library is judged by the amplitude against the
+  elliptic gait, cell by cell, so that is what each term measures. Normalising per cell
+  gives slow cells, where the elliptic gait hardly rocks, the same say as fast ones.
+* ``"tilt"`` (the previous default, kept for comparison): energy plus ``tilt_gain`` (500) ×
+  (0.1 |φ_t − φ̄| + 0.2 |ψ_t − ψ̄|) summed over a 1.2 s count (``about_mean``: rocking is
+  the oscillation, a constant lean is not).
+* ``"paper"``: :data:`PAPER_SPEC`, the cost as printed (tilt gain 1, pitch weight 0.05,
+  absolute angles), with the guards.
+
+Guards the paper's cost lacks, in every objective: a speed guard,
+``speed_penalty · T · excess`` where ``excess = max(0, |v_meas − v_cmd| / |v_cmd| −
+speed_margin)`` (margin 0.15, inside the 25 % the issue allows), so that a shape which stalls
+or overshoots cannot win; and a fall penalty, ``fall_penalty · T · (2 − survived fraction)``,
+worse than any walking rollout.
 """
 
 from __future__ import annotations
@@ -45,20 +55,38 @@ from quadteleop.sim.walk import WalkTrace, run_walk
 N_LEGS = len(LEG_NAMES)
 
 
+OBJECTIVES = ("relative", "tilt", "paper")
+#: Floor (rad) of the elliptic amplitudes a relative cost divides by.
+MIN_REF_AMPLITUDE = 1e-3
+
+
 @dataclass(frozen=True)
 class RolloutSpec:
     """How one rollout is run and scored (times in s, weights dimensionless)."""
 
     stand_seconds: float = 0.5
-    walk_seconds: float = 3.2
+    walk_seconds: float = 4.5
     skip_seconds: float = 2.0
+    #: "relative" (default), "tilt" or "paper"; see the module docstring
+    objective: str = "relative"
+    energy_weight: float = 0.5
     roll_weight: float = 0.1
     pitch_weight: float = 0.2
     tilt_gain: float = 500.0
     about_mean: bool = True
     speed_margin: float = 0.15
+    #: weights of the amplitude ratios in the "relative" objective
+    roll_weight_rel: float = 1.0
+    pitch_weight_rel: float = 1.0
+    #: per counted step and unit of speed error past the margin
     speed_penalty: float = 10.0
     fall_penalty: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        if not 0 <= self.skip_seconds < self.walk_seconds:
+            raise ValueError("need 0 <= skip_seconds < walk_seconds")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -69,7 +97,16 @@ class RolloutSpec:
 
 
 #: The paper's cost as printed (tilt gain 1, pitch weight 0.05, absolute angles), with the guards.
-PAPER_SPEC = RolloutSpec(pitch_weight=0.05, tilt_gain=1.0, about_mean=False)
+PAPER_SPEC = RolloutSpec(
+    walk_seconds=3.2,
+    objective="paper",
+    pitch_weight=0.05,
+    tilt_gain=1.0,
+    about_mean=False,
+    speed_penalty=10.0,
+)
+#: The previous default: energy plus 500 × the tilt about its mean, 1.2 s counted.
+TILT_SPEC = RolloutSpec(walk_seconds=3.2, objective="tilt", speed_penalty=10.0)
 
 
 def cell_library(weights: np.ndarray, meta: dict) -> TrajectoryLibrary:
@@ -81,8 +118,49 @@ def cell_library(weights: np.ndarray, meta: dict) -> TrajectoryLibrary:
     return TrajectoryLibrary(w.copy(), meta={"name": "candidate", **keep})
 
 
-def score_trace(tr: WalkTrace, v: float, r: float, spec: RolloutSpec, fell: bool) -> dict:
-    """Cost and measurements of a rollout's walking trace (see the module docstring)."""
+def relative_cost(meas: dict, ref: dict, spec: RolloutSpec, t_count: int) -> float:
+    """The ``"relative"`` cost of a walking rollout's measurements against the elliptic's."""
+    def ratio(key: str, floor: float) -> float:
+        base = ref.get(key)
+        if base is None or not np.isfinite(base):
+            raise ValueError(f"the elliptic reference has no finite {key!r} (did it fall?)")
+        return meas[key] / max(base, floor)
+
+    core = (
+        spec.energy_weight * ratio("energy", 1e-6)
+        + spec.roll_weight_rel * ratio("roll_amplitude", MIN_REF_AMPLITUDE)
+        + spec.pitch_weight_rel * ratio("pitch_amplitude", MIN_REF_AMPLITUDE)
+    )
+    return float(t_count * core)
+
+
+def counted_steps(spec: RolloutSpec, dt: float = 0.005) -> int:
+    """T: the number of control steps a rollout's cost counts."""
+    return round(spec.walk_seconds / dt) - round(spec.skip_seconds / dt)
+
+
+def cost_against(result: dict, ref: dict, spec: RolloutSpec) -> float:
+    """``j`` of a rollout ``result`` (a :func:`score_trace` dict) given the elliptic ``ref``.
+
+    For the ``"relative"`` objective this is where ``j`` is computed (the learner runs the
+    elliptic rollout first, then scores every candidate against it); a fall keeps its fall
+    penalty; the other objectives need no reference and return ``result["j"]`` unchanged.
+    """
+    if spec.objective != "relative" or result["fell"]:
+        return float(result["j"])
+    t_count = counted_steps(spec)
+    excess = max(0.0, result["speed_error"] - spec.speed_margin)
+    return relative_cost(result, ref, spec, t_count) + spec.speed_penalty * t_count * excess
+
+
+def score_trace(
+    tr: WalkTrace, v: float, r: float, spec: RolloutSpec, fell: bool, ref: dict | None = None
+) -> dict:
+    """Cost and measurements of a rollout's walking trace (see the module docstring).
+
+    ``ref``: the elliptic rollout's measurements in the same cell, needed by the
+    ``"relative"`` objective; without it (the elliptic rollout itself) ``j`` is NaN.
+    """
     dt = 0.005
     n_walk = round(spec.walk_seconds / dt)
     k0 = round(spec.skip_seconds / dt)
@@ -117,18 +195,24 @@ def score_trace(tr: WalkTrace, v: float, r: float, spec: RolloutSpec, fell: bool
     speed = float(np.mean(tr.forward[seg]))
     err = abs(speed - cmd) / abs(cmd) if cmd != 0 else 0.0
     excess = max(0.0, err - spec.speed_margin)
-    j = float(np.sum(energy)) + spec.tilt_gain * tilt + spec.speed_penalty * t_count * excess
-    return {
-        "j": j,
-        "j_paper": j_paper,
+    guard = spec.speed_penalty * t_count * excess
+    meas = {
         "energy": float(np.sum(energy)),
         "roll_amplitude": float(np.ptp(roll) / 2),
         "pitch_amplitude": float(np.ptp(pitch) / 2),
+    }
+    out = {
+        "j": float(np.sum(energy)) + spec.tilt_gain * tilt + guard,
+        "j_paper": j_paper,
+        **meas,
         "speed": speed,
         "speed_cmd": cmd,
         "speed_error": float(err),
         "fell": False,
     }
+    if spec.objective == "relative":
+        out["j"] = float("nan") if ref is None else cost_against(out, ref, spec)
+    return out
 
 
 def rollout(
@@ -139,14 +223,17 @@ def rollout(
     meta: dict,
     backend=None,
     trace: WalkTrace | None = None,
+    ref: dict | None = None,
 ) -> dict:
     """Run one rollout of (4, 6) Bézier ``weights`` at cell (v̂, r̂); return :func:`score_trace`.
 
-    ``weights=None`` runs the elliptic baseline instead (for reference costs).
+    ``weights=None`` runs the elliptic baseline instead (for reference costs); ``ref`` is the
+    elliptic rollout's result, which the ``"relative"`` objective measures against.
 
     Example::
 
-        >>> out = rollout(np.ones((4, 6)), 0.556, 0.111, RolloutSpec(), unit.meta)
+        >>> ell = rollout(None, 0.556, 0.111, RolloutSpec(), unit.meta)
+        >>> out = rollout(np.ones((4, 6)), 0.556, 0.111, RolloutSpec(), unit.meta, ref=ell)
         >>> out["j"], out["roll_amplitude"]
     """
     ctl = (
@@ -164,4 +251,4 @@ def rollout(
         controller=ctl,
         trace=tr,
     )
-    return score_trace(tr, v, r, spec, out["fell"])
+    return score_trace(tr, v, r, spec, out["fell"], ref)
