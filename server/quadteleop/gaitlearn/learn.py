@@ -251,7 +251,6 @@ class LearnConfig:
             "spec": self.spec.as_dict(),
             "ars": self.ars.as_dict(),
             "parameters": "per-leg log w1..w5, w0 = 1 (20)",
-            "objective": self.spec.objective,
         }
 
 

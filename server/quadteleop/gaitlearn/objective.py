@@ -118,25 +118,13 @@ def cell_library(weights: np.ndarray, meta: dict) -> TrajectoryLibrary:
     return TrajectoryLibrary(w.copy(), meta={"name": "candidate", **keep})
 
 
-def relative_cost(meas: dict, ref: dict, spec: RolloutSpec, t_count: int) -> float:
-    """The ``"relative"`` cost of a walking rollout's measurements against the elliptic's."""
-    def ratio(key: str, floor: float) -> float:
-        base = ref.get(key)
-        if base is None or not np.isfinite(base):
-            raise ValueError(f"the elliptic reference has no finite {key!r} (did it fall?)")
-        return meas[key] / max(base, floor)
-
-    core = (
-        spec.energy_weight * ratio("energy", 1e-6)
-        + spec.roll_weight_rel * ratio("roll_amplitude", MIN_REF_AMPLITUDE)
-        + spec.pitch_weight_rel * ratio("pitch_amplitude", MIN_REF_AMPLITUDE)
-    )
-    return float(t_count * core)
-
-
 def counted_steps(spec: RolloutSpec, dt: float = 0.005) -> int:
     """T: the number of control steps a rollout's cost counts."""
     return round(spec.walk_seconds / dt) - round(spec.skip_seconds / dt)
+
+
+def _speed_guard(speed_error: float, spec: RolloutSpec) -> float:
+    return spec.speed_penalty * counted_steps(spec) * max(0.0, speed_error - spec.speed_margin)
 
 
 def cost_against(result: dict, ref: dict, spec: RolloutSpec) -> float:
@@ -148,9 +136,19 @@ def cost_against(result: dict, ref: dict, spec: RolloutSpec) -> float:
     """
     if spec.objective != "relative" or result["fell"]:
         return float(result["j"])
-    t_count = counted_steps(spec)
-    excess = max(0.0, result["speed_error"] - spec.speed_margin)
-    return relative_cost(result, ref, spec, t_count) + spec.speed_penalty * t_count * excess
+
+    def ratio(key: str, floor: float) -> float:
+        base = ref.get(key)
+        if base is None or not np.isfinite(base):
+            raise ValueError(f"the elliptic reference has no finite {key!r} (did it fall?)")
+        return result[key] / max(base, floor)
+
+    core = (
+        spec.energy_weight * ratio("energy", 1e-6)
+        + spec.roll_weight_rel * ratio("roll_amplitude", MIN_REF_AMPLITUDE)
+        + spec.pitch_weight_rel * ratio("pitch_amplitude", MIN_REF_AMPLITUDE)
+    )
+    return float(counted_steps(spec) * core) + _speed_guard(result["speed_error"], spec)
 
 
 def score_trace(
@@ -161,10 +159,8 @@ def score_trace(
     ``ref``: the elliptic rollout's measurements in the same cell, needed by the
     ``"relative"`` objective; without it (the elliptic rollout itself) ``j`` is NaN.
     """
-    dt = 0.005
-    n_walk = round(spec.walk_seconds / dt)
-    k0 = round(spec.skip_seconds / dt)
-    t_count = n_walk - k0
+    k0 = round(spec.skip_seconds / 0.005)
+    t_count = counted_steps(spec)
     cmd = to_physical(v, r).speed_mps
     n = len(tr.t)
     seg = slice(k0, n)
@@ -194,17 +190,12 @@ def score_trace(
     tilt = float(np.sum(spec.roll_weight * np.abs(roll_d) + spec.pitch_weight * np.abs(pitch_d)))
     speed = float(np.mean(tr.forward[seg]))
     err = abs(speed - cmd) / abs(cmd) if cmd != 0 else 0.0
-    excess = max(0.0, err - spec.speed_margin)
-    guard = spec.speed_penalty * t_count * excess
-    meas = {
+    out = {
+        "j": float(np.sum(energy)) + spec.tilt_gain * tilt + _speed_guard(err, spec),
+        "j_paper": j_paper,
         "energy": float(np.sum(energy)),
         "roll_amplitude": float(np.ptp(roll) / 2),
         "pitch_amplitude": float(np.ptp(pitch) / 2),
-    }
-    out = {
-        "j": float(np.sum(energy)) + spec.tilt_gain * tilt + guard,
-        "j_paper": j_paper,
-        **meas,
         "speed": speed,
         "speed_cmd": cmd,
         "speed_error": float(err),
