@@ -322,6 +322,27 @@ def test_smoother_scale_and_sweep_on_the_tiny_suite():
     assert "learned" in sweep_markdown(out)
 
 
+def test_expert_style_sweep_on_the_tiny_suite():
+    from quadteleop.evaluation.sweep import expert_style_sweep, expert_sweep_markdown, parse_styles
+
+    styles = parse_styles("default; v_rise_s=2.0")
+    assert styles == [{}, {"v_rise_s": 2.0}]
+    for bad in ("v_rise_s", "v_rise_s=fast", " ; "):
+        with pytest.raises(ValueError):
+            parse_styles(bad)
+    out = expert_style_sweep(styles, suite="tiny", workers=1)
+    shipped, slow = out["experts"]
+    assert shipped["style"]["v_rise_s"] != 2.0 and slow["style"]["v_rise_s"] == 2.0
+    # a 2 s speed-up cannot reach the target sooner than the shipped style, nor beat the smoother
+    assert slow["time_to_target_s"] > shipped["time_to_target_s"]
+    assert slow["beats_smoother"] is False
+    assert out["smoother"]["runs"] == shipped["runs"] == 2
+    md = expert_sweep_markdown(out)
+    assert "smoother (defaults)" in md and "expert (shipped)" in md
+    with pytest.raises(ValueError, match="unknown expert style"):
+        expert_style_sweep([{"ramp": 1.0}], suite="tiny", workers=1)
+
+
 def test_a_fall_in_the_lead_in_is_measured_from_the_fall():
     from quadteleop.evaluation.metrics import run_metrics
 

@@ -157,8 +157,11 @@ def test_shipped_default_model_loads_and_matches_its_onnx():
         pytest.skip("no shipped model")
     f = load_filter("default")
     assert f.card["data"]["synthetic"] is True
-    cmds = make_manoeuvre("reversal", v=0.8, r=1.0, duration_s=2.0, t_event_s=0.5).novice
+    pair = make_manoeuvre("reversal", v=0.8, r=1.0, duration_s=2.0, t_event_s=0.5)
+    cmds = pair.novice
     a = run_filter(f, cmds.as_array())
     b = run_filter(StreamingFilter.from_file(DEFAULT_MODEL.with_suffix(".onnx")), cmds.as_array())
     assert np.abs(a - b).max() <= 1e-5
-    assert a[:, 0].min() < 0.6  # the learned v dip on a reversal
+    # the learned v dip on a reversal: as deep as the expert's, within 0.03
+    assert float(pair.expert.v.min()) < 0.79
+    assert a[:, 0].min() == pytest.approx(float(pair.expert.v.min()), abs=0.03)

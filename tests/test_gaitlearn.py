@@ -123,10 +123,22 @@ def test_relative_cost_measures_against_the_elliptic():
     half = {**ell, "roll_amplitude": 0.005, "pitch_amplitude": 0.01}
     rocking = spec.roll_weight_rel + spec.pitch_weight_rel
     assert cost_against(half, ell, spec) == pytest.approx((base - rocking / 2) * t)
-    slow = {**ell, "speed_error": 0.25}  # 10 % past the 15 % margin
+    slow = {**ell, "speed_error": 0.18}  # 3 % past the 15 % margin, inside the wall
     assert cost_against(slow, ell, spec) == pytest.approx(
-        base * t + spec.speed_penalty * t * 0.10
+        base * t + spec.speed_penalty * t * 0.03
     )
+    stalled = {**ell, "speed_error": 0.25}  # 10 % past the margin, 5 % past the 20 % wall
+    assert spec.wall_penalty == 0.0  # the wall is off by default
+    assert cost_against(stalled, ell, spec) == pytest.approx(base * t + spec.speed_penalty * t * 0.10)
+    walled = RolloutSpec(wall_penalty=100.0)
+    assert cost_against(stalled, ell, walled) == pytest.approx(
+        base * t + walled.speed_penalty * t * 0.10 + 100.0 * t * 0.05
+    )
+    assert cost_against(slow, ell, walled) == cost_against(slow, ell, spec)  # inside the wall
+    # two points past the wall cost as much as all the rocking a shape could remove
+    assert walled.wall_penalty * 0.02 >= rocking
+    with pytest.raises(ValueError, match="speed_margin"):
+        RolloutSpec(speed_margin=0.3)
     fell = {**ell, "fell": True, "j": 7.0}
     assert cost_against(fell, ell, spec) == 7.0
     with pytest.raises(ValueError, match="elliptic reference"):

@@ -40,13 +40,17 @@ MANOEUVRES = ("to_max", "halt", "reversal")
 class ExpertStyle:
     """Time constants (s) and dip depth (fraction of v) of the scripted expert."""
 
-    v_rise_s: float = 0.8
+    #: Chosen by a sweep of styles through the simulator on the shipped learned gait
+    #: (2026-12-13, third session; docs/evaluation.md, "The scripted expert"): a 0.4 s r
+    #: reversal with a shallow 10 % dip over 0.3 s and a 0.6 s v ramp rock less than the
+    #: classic smoother and reach the target sooner. The earlier styles (a 1.2 s reversal with
+    #: a 30 % dip over 1.0 s and a 0.8 s v ramp; before that 0.5 s with a 60 % dip over 0.6 s)
+    #: were as stable but slower, or no more stable than an abrupt flip on the earlier gait.
+    v_rise_s: float = 0.6
     v_tau_s: float = 0.15
-    #: r reversal and easing off: 1.2 s (an earlier 0.5 s reversal with a 60 % dip over 0.6 s
-    #: proved no more stable in the simulator than an abrupt flip; docs/evaluation.md)
-    r_ramp_s: float = 1.2
-    dip_s: float = 1.0
-    dip_depth: float = 0.3
+    r_ramp_s: float = 0.4
+    dip_s: float = 0.3
+    dip_depth: float = 0.1
 
     def to_dict(self) -> dict:
         return asdict(self)

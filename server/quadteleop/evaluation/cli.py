@@ -87,6 +87,16 @@ def register_bench(sub: argparse._SubParsersAction) -> None:
     w.add_argument("--workers", type=int, default=None)
     w.add_argument("--json", action="store_true")
     w.set_defaults(handler=_bench_sweep)
+    x = sub.add_parser(
+        "eval-expert-sweep",
+        help="the scripted expert at several styles against the default smoother (paper suite)",
+    )
+    x.add_argument("--styles", default=None,
+                   help="';'-separated styles, each FIELD=NUMBER,... or 'default' "
+                        "(default: evaluation.sweep.DEFAULT_EXPERT_STYLES)")
+    x.add_argument("--workers", type=int, default=None)
+    x.add_argument("--json", action="store_true")
+    x.set_defaults(handler=_bench_expert_sweep)
 
 
 def _progress(done: int, total: int) -> None:
@@ -98,18 +108,9 @@ def _sources(text: str) -> list[str]:
 
 
 def _expert_style(text: str | None) -> dict | None:
-    if not text:
-        return None
-    out = {}
-    for item in text.split(","):
-        key, sep, val = item.partition("=")
-        try:
-            if not sep:
-                raise ValueError
-            out[key.strip()] = float(val)
-        except ValueError:
-            raise ValueError(f"--expert-style wants FIELD=NUMBER, got {item!r}") from None
-    return out
+    from .sweep import parse_style
+
+    return parse_style(text) if text else None
 
 
 def _sim_options(args: argparse.Namespace) -> dict:
@@ -194,4 +195,18 @@ def _bench_sweep(args: argparse.Namespace) -> int:
         raise ValueError(f"--scales wants comma-separated numbers, got {args.scales!r}") from None
     out = smoother_sweep(scales, workers=args.workers, progress=_progress)
     print(json.dumps(out) if args.json else sweep_markdown(out))
+    return 0
+
+
+def _bench_expert_sweep(args: argparse.Namespace) -> int:
+    from .sweep import (
+        DEFAULT_EXPERT_STYLES,
+        expert_style_sweep,
+        expert_sweep_markdown,
+        parse_styles,
+    )
+
+    styles = parse_styles(args.styles) if args.styles else DEFAULT_EXPERT_STYLES
+    out = expert_style_sweep(styles, workers=args.workers, progress=_progress)
+    print(json.dumps(out) if args.json else expert_sweep_markdown(out))
     return 0

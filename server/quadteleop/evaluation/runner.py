@@ -254,6 +254,22 @@ def _ref_key(v: float, r: float) -> tuple[float, float]:
     return (round(float(v), 6), round(float(r), 6))
 
 
+def expert_style_from(fields_: dict):
+    """An :class:`~quadteleop.demos.ExpertStyle` with ``fields_`` replacing its defaults.
+
+    Raises ``ValueError`` naming any field the style does not have.
+    """
+    from dataclasses import fields
+
+    from quadteleop.demos import ExpertStyle
+
+    known = {f.name for f in fields(ExpertStyle)}
+    bad = sorted(set(fields_) - known)
+    if bad:
+        raise ValueError(f"unknown expert style field(s) {bad}; known: {sorted(known)}")
+    return ExpertStyle(**{k: float(v) for k, v in fields_.items()})
+
+
 def run_suite(
     suite: str | Sequence[Case],
     sources: Iterable[str] = DEFAULT_SOURCES,
@@ -289,17 +305,7 @@ def run_suite(
 
     suite_name = suite if isinstance(suite, str) else "custom"
     pattern = cases
-    style = None
-    if expert_style:
-        from dataclasses import fields
-
-        from quadteleop.demos import ExpertStyle
-
-        known = {f.name for f in fields(ExpertStyle)}
-        bad = sorted(set(expert_style) - known)
-        if bad:
-            raise ValueError(f"unknown expert style field(s) {bad}; known: {sorted(known)}")
-        style = ExpertStyle(**{k: float(v) for k, v in expert_style.items()})
+    style = expert_style_from(expert_style) if expert_style else None
     cases = get_suite(suite, seed, style) if isinstance(suite, str) else list(suite)
     if pattern:
         import re

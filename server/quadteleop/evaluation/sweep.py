@@ -92,3 +92,100 @@ def sweep_markdown(out: dict) -> str:
             f"{fmt(lr['time_to_target_s'])} s: the learned filter is {verdict}."
         )
     return "\n".join(lines)
+
+
+#: Styles compared by :func:`expert_style_sweep` by default: the shipped one (empty: the
+#: ``ExpertStyle`` defaults), the two earlier defaults, and variants of the shipped one.
+DEFAULT_EXPERT_STYLES: tuple[dict, ...] = (
+    {},
+    {"v_rise_s": 0.8, "r_ramp_s": 1.2, "dip_s": 1.0, "dip_depth": 0.3},
+    {"v_rise_s": 0.8, "r_ramp_s": 0.5, "dip_s": 0.6, "dip_depth": 0.6},
+    {"dip_depth": 0.0},
+    {"r_ramp_s": 0.3, "dip_s": 0.3},
+    {"r_ramp_s": 0.5, "dip_s": 0.4},
+    {"v_rise_s": 0.5},
+    {"v_rise_s": 0.7},
+)
+
+
+def parse_style(text: str) -> dict:
+    """``"FIELD=NUMBER,FIELD=NUMBER"`` → ``{FIELD: NUMBER}`` (fields are checked when used)."""
+    style = {}
+    for kv in text.split(","):
+        key, sep, val = kv.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            style[key.strip()] = float(val)
+        except ValueError:
+            raise ValueError(f"an expert style is FIELD=NUMBER,...; got {kv!r}") from None
+    return style
+
+
+def parse_styles(text: str) -> list[dict]:
+    """``"FIELD=V,FIELD=V;...;default"`` → a list of style overrides (``default``: none)."""
+    items = [item.strip() for item in text.split(";") if item.strip()]
+    if not items:
+        raise ValueError("no expert style given")
+    return [{} if item == "default" else parse_style(item) for item in items]
+
+
+def expert_style_sweep(
+    styles=DEFAULT_EXPERT_STYLES, suite: str = "paper", workers: int | None = None, progress=None
+) -> dict:
+    """The scripted expert alone, once per style, against the default smoother.
+
+    This is how the shipped ``ExpertStyle`` was chosen: the filter copies its expert, so
+    the expert decides whether the filter can be both as stable as the smoother and faster.
+    Per style: the :func:`_summary` figures plus ``beats_smoother`` (no more falls, mean peak
+    roll and pitch no higher, mean time to the target lower than the smoother's).
+    """
+    from dataclasses import asdict
+
+    from .runner import expert_style_from
+
+    styles = [dict(s) for s in styles]
+    parsed = [expert_style_from(st) for st in styles]  # every style checked before any run
+    smoother = _summary(run_suite(suite, ["smoother"], workers=workers, progress=progress),
+                        "smoother")
+    rows = []
+    for st, style in zip(styles, parsed, strict=True):
+        res = run_suite(suite, ["expert"], workers=workers, progress=progress,
+                        expert_style=st or None)
+        s = _summary(res, "expert")
+        beats = (
+            s["falls"] <= smoother["falls"]
+            and s["peak_roll_rad"] <= smoother["peak_roll_rad"]
+            and s["peak_pitch_rad"] <= smoother["peak_pitch_rad"]
+            and s["time_to_target_s"] is not None
+            and smoother["time_to_target_s"] is not None
+            and s["time_to_target_s"] < smoother["time_to_target_s"]
+        )
+        rows.append({"override": st, "style": asdict(style), **s,
+                     "beats_smoother": bool(beats)})
+    return {"suite": suite, "smoother": smoother, "experts": rows}
+
+
+def expert_sweep_markdown(out: dict) -> str:
+    def fmt(t):
+        return "never" if t is None else f"{t:.2f}"
+
+    lines = [
+        "| source | v_rise_s | v_tau_s | r_ramp_s | dip_s | dip_depth | falls | peak roll (rad) "
+        "| peak pitch (rad) | time to 90 % target (s) | beats smoother |",
+        "|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|",
+    ]
+    s = out["smoother"]
+    lines.append(f"| smoother (defaults) | – | – | – | – | – | {s['falls']} | "
+                 f"{s['peak_roll_rad']:.4f} | {s['peak_pitch_rad']:.4f} | "
+                 f"{fmt(s['time_to_target_s'])} | – |")
+    for r in out["experts"]:
+        st = r["style"]
+        name = "expert (shipped)" if not r["override"] else "expert"
+        lines.append(
+            f"| {name} | {st['v_rise_s']:g} | {st['v_tau_s']:g} | {st['r_ramp_s']:g} | "
+            f"{st['dip_s']:g} | {st['dip_depth']:g} | {r['falls']} | {r['peak_roll_rad']:.4f} | "
+            f"{r['peak_pitch_rad']:.4f} | {fmt(r['time_to_target_s'])} | "
+            f"{'yes' if r['beats_smoother'] else 'no'} |"
+        )
+    return "\n".join(lines)

@@ -62,6 +62,11 @@ from .bank import WINDOW
 ProgressFn = Callable[[int, int, float, float], "bool | None"]
 
 
+#: Validation windows per forward pass: one big batch is slower on one CPU thread, and 64
+#: was the fastest of 4096, 256 and 64 tried; the per-window outputs are the same.
+VAL_CHUNK = 64
+
+
 @dataclass
 class TrainResult:
     """What :func:`train_filter` returns."""
@@ -302,8 +307,9 @@ def train_filter(
                     opt.step()
                     tot += float(loss.detach())
                 net.eval()
-                with torch.no_grad():
-                    vl = float(torch.mean(wv * (net(xv).clamp(-1, 1) - yv) ** 2))
+                with torch.no_grad():  # in chunks: faster on one thread than one batch
+                    pred = torch.cat([net(xv[k : k + VAL_CHUNK]) for k in range(0, len(xv), VAL_CHUNK)])
+                    vl = float(torch.mean(wv * (pred.clamp(-1, 1) - yv) ** 2))
                 tl = tot / steps
                 result.train_losses.append(tl)
                 result.val_losses.append(vl)

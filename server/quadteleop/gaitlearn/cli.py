@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shlex
 import sys
@@ -42,6 +43,14 @@ def _learn_args(p: argparse.ArgumentParser) -> None:
         "elliptic gait in the same cell, 2.5 s counted; tilt: the previous cost (tilt "
         "terms ×500, pitch weight 0.2, tilt about the mean, 1.2 s counted); paper: "
         "Σ E + 0.1|φ| + 0.05|ψ| as printed (all keep the speed and fall guards)",
+    )
+    p.add_argument(
+        "--speed-wall-penalty",
+        type=float,
+        default=None,
+        metavar="P",
+        help="add P per counted step and unit of speed error past 20 %% (default 0: off; "
+        "100 keeps every cell within 20 %% of the command, at a price in rocking)",
     )
     p.add_argument(
         "--base",
@@ -90,7 +99,12 @@ def _make(args: argparse.Namespace):
     from quadteleop.gaitlearn.objective import PAPER_SPEC, TILT_SPEC, RolloutSpec
 
     specs = {"paper": PAPER_SPEC, "tilt": TILT_SPEC, "relative": RolloutSpec()}
-    config = LearnConfig(seed=args.seed, spec=specs[args.objective])
+    spec = specs[args.objective]
+    if args.speed_wall_penalty is not None:
+        if not args.speed_wall_penalty >= 0:
+            raise ValueError("--speed-wall-penalty must be a number >= 0")
+        spec = dataclasses.replace(spec, wall_penalty=float(args.speed_wall_penalty))
+    config = LearnConfig(seed=args.seed, spec=spec)
     if args.iterations is not None:
         config.iterations = args.iterations
     if args.ray is not None:

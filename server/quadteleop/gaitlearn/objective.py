@@ -36,7 +36,9 @@ The cost ARS minimises (``j``) is chosen by ``RolloutSpec.objective``:
 Guards the paper's cost lacks, in every objective: a speed guard,
 ``speed_penalty · T · excess`` where ``excess = max(0, |v_meas − v_cmd| / |v_cmd| −
 speed_margin)`` (margin 0.15, inside the 25 % the issue allows), so that a shape which stalls
-or overshoots cannot win; and a fall penalty, ``fall_penalty · T · (2 − survived fraction)``,
+or overshoots cannot win, plus an optional wall past ``speed_wall`` = 0.20 (``wall_penalty``,
+0 by default; 100 makes it ten times steeper than the soft term: it brings every cell within
+20 %, at a price in rocking, docs/gaitlearn.md); and a fall penalty, ``fall_penalty · T · (2 − survived fraction)``,
 worse than any walking rollout.
 """
 
@@ -80,6 +82,11 @@ class RolloutSpec:
     pitch_weight_rel: float = 1.0
     #: per counted step and unit of speed error past the margin
     speed_penalty: float = 10.0
+    #: an optional steep wall on top of the margin: ``wall_penalty`` per counted step and unit
+    #: of speed error past ``speed_wall`` (0.20, 5 points inside the 25 % the library is judged
+    #: by); off by default (``learn-gaits --speed-wall-penalty 100`` turns it on)
+    speed_wall: float = 0.20
+    wall_penalty: float = 0.0
     fall_penalty: float = 5.0
 
     def __post_init__(self) -> None:
@@ -87,6 +94,8 @@ class RolloutSpec:
             raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
         if not 0 <= self.skip_seconds < self.walk_seconds:
             raise ValueError("need 0 <= skip_seconds < walk_seconds")
+        if not 0 <= self.speed_margin <= self.speed_wall:
+            raise ValueError("need 0 <= speed_margin <= speed_wall")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -124,7 +133,9 @@ def counted_steps(spec: RolloutSpec, dt: float = 0.005) -> int:
 
 
 def _speed_guard(speed_error: float, spec: RolloutSpec) -> float:
-    return spec.speed_penalty * counted_steps(spec) * max(0.0, speed_error - spec.speed_margin)
+    soft = spec.speed_penalty * max(0.0, speed_error - spec.speed_margin)
+    wall = spec.wall_penalty * max(0.0, speed_error - spec.speed_wall)
+    return counted_steps(spec) * (soft + wall)
 
 
 def cost_against(result: dict, ref: dict, spec: RolloutSpec) -> float:
