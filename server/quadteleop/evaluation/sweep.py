@@ -33,6 +33,19 @@ def _summary(results: dict, source: str) -> dict:
     }
 
 
+def _as_stable(a: dict, b: dict) -> bool:
+    """``a`` no less stable than ``b``: no more falls, mean peak roll and pitch no higher."""
+    return (
+        a["falls"] <= b["falls"]
+        and a["peak_roll_rad"] <= b["peak_roll_rad"]
+        and a["peak_pitch_rad"] <= b["peak_pitch_rad"]
+    )
+
+
+def _fmt_time(t: float | None) -> str:
+    return "never" if t is None else f"{t:.2f}"
+
+
 def smoother_sweep(
     scales=DEFAULT_SCALES, suite: str = "paper", workers: int | None = None, progress=None
 ) -> dict:
@@ -50,12 +63,7 @@ def smoother_sweep(
     for k in scales:
         res = run_suite(suite, ["smoother"], workers=workers, progress=progress, smoother_scale=k)
         rows.append({"scale": k, **_summary(res, "smoother")})
-    stable = [
-        r for r in rows
-        if r["peak_roll_rad"] <= learned["peak_roll_rad"]
-        and r["peak_pitch_rad"] <= learned["peak_pitch_rad"]
-        and r["falls"] <= learned["falls"]
-    ]
+    stable = [r for r in rows if _as_stable(r, learned)]
     matched = max(stable, key=lambda r: r["scale"]) if stable else None
     faster = None
     if matched is not None and matched["time_to_target_s"] is not None:
@@ -65,9 +73,7 @@ def smoother_sweep(
 
 
 def sweep_markdown(out: dict) -> str:
-    def fmt(t):
-        return "never" if t is None else f"{t:.2f}"
-
+    fmt = _fmt_time
     lines = [
         "| source | rate-limit scale | falls | peak roll (rad) | peak pitch (rad) "
         "| time to 90 % target (s) | never reached |",
@@ -153,23 +159,15 @@ def expert_style_sweep(
         res = run_suite(suite, ["expert"], workers=workers, progress=progress,
                         expert_style=st or None)
         s = _summary(res, "expert")
-        beats = (
-            s["falls"] <= smoother["falls"]
-            and s["peak_roll_rad"] <= smoother["peak_roll_rad"]
-            and s["peak_pitch_rad"] <= smoother["peak_pitch_rad"]
-            and s["time_to_target_s"] is not None
-            and smoother["time_to_target_s"] is not None
-            and s["time_to_target_s"] < smoother["time_to_target_s"]
-        )
+        t, t_ref = s["time_to_target_s"], smoother["time_to_target_s"]
+        beats = _as_stable(s, smoother) and None not in (t, t_ref) and t < t_ref
         rows.append({"override": st, "style": asdict(style), **s,
                      "beats_smoother": bool(beats)})
     return {"suite": suite, "smoother": smoother, "experts": rows}
 
 
 def expert_sweep_markdown(out: dict) -> str:
-    def fmt(t):
-        return "never" if t is None else f"{t:.2f}"
-
+    fmt = _fmt_time
     lines = [
         "| source | v_rise_s | v_tau_s | r_ramp_s | dip_s | dip_depth | falls | peak roll (rad) "
         "| peak pitch (rad) | time to 90 % target (s) | beats smoother |",

@@ -100,10 +100,8 @@ def _make(args: argparse.Namespace):
 
     specs = {"paper": PAPER_SPEC, "tilt": TILT_SPEC, "relative": RolloutSpec()}
     spec = specs[args.objective]
-    if args.speed_wall_penalty is not None:
-        if not args.speed_wall_penalty >= 0:
-            raise ValueError("--speed-wall-penalty must be a number >= 0")
-        spec = dataclasses.replace(spec, wall_penalty=float(args.speed_wall_penalty))
+    if args.speed_wall_penalty is not None:  # RolloutSpec checks the value
+        spec = dataclasses.replace(spec, wall_penalty=args.speed_wall_penalty)
     config = LearnConfig(seed=args.seed, spec=spec)
     if args.iterations is not None:
         config.iterations = args.iterations

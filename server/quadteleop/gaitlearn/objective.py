@@ -96,6 +96,8 @@ class RolloutSpec:
             raise ValueError("need 0 <= skip_seconds < walk_seconds")
         if not 0 <= self.speed_margin <= self.speed_wall:
             raise ValueError("need 0 <= speed_margin <= speed_wall")
+        if not self.wall_penalty >= 0:
+            raise ValueError(f"the speed wall penalty must be a number >= 0, got {self.wall_penalty}")
 
     def as_dict(self) -> dict:
         return asdict(self)
