@@ -102,6 +102,11 @@ def test_short_run_lowers_J_below_the_start(tmp_path):
     # (a worker reuses its backend; a fresh one agrees to ~1e-4)
     assert j_learned == pytest.approx(rec["j_best"], rel=1e-3)
     assert rec["warm_start"] == "unit"
+    # the mirror check walked the best points at −r̂ and shipped the one with the best worse side
+    m = rec["mirror"]
+    assert len(m["j_mirror"]) == len(m["j"]) >= 1 and not any(m["mirror_fell"])
+    assert rec["j_best"] == pytest.approx(m["j"][m["chosen"]])
+    assert max(m["j"][m["chosen"]], m["j_mirror"][m["chosen"]]) == min(map(max, m["j"], m["j_mirror"]))
     assert j_learned < j_unit
     lib = TrajectoryLibrary.load(out)
     assert np.allclose(lib.weights[7, 5], rec["weights"])
@@ -109,6 +114,17 @@ def test_short_run_lowers_J_below_the_start(tmp_path):
     unit = TrajectoryLibrary.load(UNIT_LIBRARY)
     assert lib.stride_gain == unit.stride_gain and lib.turn_gain == unit.turn_gain
     assert np.allclose(lib.weights[0, 0], unit.weights[0, 0])  # untouched cell
+    # refining a learned library (--base): the cell's own weights there are a start candidate
+    cfg1 = LearnConfig(iterations=1, seed_factor=1, spec=FAST_SPEC, ars=FAST_ARS)
+    pool = LocalPool(2)
+    try:
+        again = learn_library(tmp_path / "refined.json", [CELL], cfg1, pool=pool, base=out)
+    finally:
+        pool.close()
+    rec2 = again["cells"]["7,5"]
+    assert rec2["warm_start"] == "base"
+    assert rec2["j_start"] == pytest.approx(rec["j_best"], rel=1e-3)
+    assert rec2["j_best"] <= rec2["j_start"]
 
 
 def test_relative_cost_measures_against_the_elliptic():
@@ -321,3 +337,56 @@ def test_checkpoint_with_other_settings_is_refused(tmp_path):
 
 def test_grid_constants():
     assert len(GRID_V) == 10 and len(GRID_R) == 10
+
+
+def test_mirror_safe_choice_ships_the_best_worse_side():
+    from quadteleop.gaitlearn.learn import mirror_safe_choice
+
+    # the best point at r̂ falls at −r̂ (its fall penalty is the largest cost): not shipped
+    assert mirror_safe_choice([700.0, 720.0, 800.0], [5000.0, 730.0, 760.0]) == 1
+    # equal worse sides: the lower J at r̂ wins; a NaN mirror cost never wins
+    assert mirror_safe_choice([700.0, 720.0], [720.0, 710.0]) == 0
+    assert mirror_safe_choice([700.0, 720.0], [float("nan"), 900.0]) == 1
+    # a fall loses to any walk, even one that costs more (a slow walk against a speed wall)
+    assert mirror_safe_choice([700.0, 8600.0], [4300.0, 8800.0], [True, False]) == 1
+    assert mirror_safe_choice([700.0, 720.0], [4300.0, 4000.0], [True, True]) == 1
+    with pytest.raises(ValueError):
+        mirror_safe_choice([700.0], [])
+    with pytest.raises(ValueError):
+        mirror_safe_choice([700.0], [710.0], [False, True])
+
+
+def test_schedule_refines_the_previous_pass_and_resumes(tmp_path):
+    from quadteleop.gaitlearn.learn import Pass, learn_schedule, pass_path
+    from quadteleop.gaitlearn.report import schedule_timing
+
+    out = tmp_path / "lib.json"
+    passes = [Pass(1), Pass(1, pitch_weight=2.0, speed_wall=0.22, wall_penalty=50.0)]
+    cfg = LearnConfig(seed_factor=1, spec=FAST_SPEC, ars=FAST_ARS)
+    pool = LocalPool(2)
+    try:
+        states = learn_schedule(out, passes, [CELL], cfg, pool=pool)
+        first = pass_path(out, 0, 2)
+        assert first != out and first.exists() and out.exists()
+        p1, p2 = (s["cells"]["7,5"] for s in states)
+        assert "base" not in p1["start_candidates"]  # the unit library has no learned cell
+        assert p2["start_candidates"][:2] == ["unit", "base"]
+        # the second pass's base candidate is the first pass's shipped cell
+        assert np.allclose(TrajectoryLibrary.load(first).weights[7, 5], p1["weights"])
+        spec2 = states[1]["config"]["spec"]
+        assert (spec2["pitch_weight_rel"], spec2["speed_wall"], spec2["wall_penalty"]) == (
+            2.0,
+            0.22,
+            50.0,
+        )
+        assert np.allclose(TrajectoryLibrary.load(out).weights[7, 5], p2["weights"])
+        t = schedule_timing(states)
+        assert t["rollouts"] == states[0]["rollouts"] + states[1]["rollouts"]
+        assert [x["rollouts"] for x in t["passes"]] == [s["rollouts"] for s in states]
+        # started again: both passes are finished, nothing is re-run
+        again = learn_schedule(out, passes, [CELL], cfg, pool=pool)
+        assert [s["rollouts"] for s in again] == [s["rollouts"] for s in states]
+    finally:
+        pool.close()
+    with pytest.raises(ValueError):
+        learn_schedule(out, [], [CELL], cfg)

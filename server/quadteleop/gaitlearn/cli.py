@@ -23,7 +23,7 @@ def _learn_args(p: argparse.ArgumentParser) -> None:
         "--iterations",
         type=int,
         default=None,
-        help="ARS iterations per cell (seed cells: 3x); default 12",
+        help="ARS iterations per cell in the first pass (seed cells: 3x); default 12",
     )
     p.add_argument("--workers", type=int, default=None, help="rollout processes (default: cores)")
     p.add_argument(
@@ -55,7 +55,21 @@ def _learn_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--base",
         default=None,
-        help="library giving the gains and untouched cells (default models/gait/unit.json)",
+        help="library giving the gains and untouched cells, and each cell's first start "
+        "candidate when it is a learned one (default models/gait/unit.json)",
+    )
+    p.add_argument(
+        "--schedule",
+        choices=("single", "refine"),
+        default="single",
+        help="single (default): one pass, as made models/gait/learned.json; refine: five "
+        "passes, each refining the one before, the later ones weighing pitch more "
+        "(docs/gaitlearn.md)",
+    )
+    p.add_argument(
+        "--no-mirror-check",
+        action="store_true",
+        help="ship each cell's best point without walking it mirrored at -r",
     )
 
 
@@ -95,34 +109,50 @@ def register_bench(sub: argparse._SubParsersAction) -> None:
 
 
 def _make(args: argparse.Namespace):
-    from quadteleop.gaitlearn.learn import LearnConfig, LocalPool, RayPool, parse_cells
+    from quadteleop.gaitlearn.learn import SCHEDULES, LearnConfig, LocalPool, RayPool, parse_cells
     from quadteleop.gaitlearn.objective import PAPER_SPEC, TILT_SPEC, RolloutSpec
 
     specs = {"paper": PAPER_SPEC, "tilt": TILT_SPEC, "relative": RolloutSpec()}
     spec = specs[args.objective]
-    if args.speed_wall_penalty is not None:  # RolloutSpec checks the value
-        spec = dataclasses.replace(spec, wall_penalty=args.speed_wall_penalty)
-    config = LearnConfig(seed=args.seed, spec=spec)
+    passes = list(SCHEDULES[args.schedule])
     if args.iterations is not None:
-        config.iterations = args.iterations
+        if args.iterations < 1:
+            raise SystemExit("learn-gaits: --iterations must be at least 1")
+        passes[0] = dataclasses.replace(passes[0], iterations=args.iterations)
+    if args.speed_wall_penalty is not None:  # RolloutSpec checks the value
+        if len(passes) > 1:
+            raise SystemExit(
+                "learn-gaits: --speed-wall-penalty sets a single pass's cost; "
+                "use it with --schedule single (the refine schedule sets its own)"
+            )
+        passes[0] = dataclasses.replace(passes[0], wall_penalty=args.speed_wall_penalty)
+    if args.objective != "relative" and len(passes) > 1:
+        raise SystemExit("learn-gaits: --objective tilt|paper needs --schedule single")
+    config = LearnConfig(seed=args.seed, spec=spec, mirror_check=not args.no_mirror_check)
     if args.ray is not None:
         pool = RayPool(args.workers, args.ray or None)
     else:
         pool = LocalPool(args.workers)
-    return parse_cells(args.cells), config, pool
+    return parse_cells(args.cells), config, passes, pool
 
 
 def _progress():
     from tqdm import tqdm
 
     bars: dict = {}
+    label = {"pass": ""}
 
     def cb(event: str, info: dict) -> None:
-        if event == "cell_start":
+        if event == "pass_start":  # a new overall bar per pass of a schedule
+            for b in bars.values():
+                b.close()
+            bars.clear()
+            label["pass"] = f"pass {info['pass']}/{info['passes']} " if info["passes"] > 1 else ""
+        elif event == "cell_start":
             if "all" not in bars:
                 bars["all"] = tqdm(
                     total=info["total"],
-                    desc="cells",
+                    desc=label["pass"] + "cells",
                     position=0,
                     file=sys.stderr,
                     dynamic_ncols=True,
@@ -153,15 +183,17 @@ def _progress():
     return cb, close
 
 
-def _run(args: argparse.Namespace, out: Path) -> dict:
+def _run(args: argparse.Namespace, out: Path) -> list[dict]:
+    """Run the schedule; return every pass's checkpoint dict."""
     from quadteleop.gait.controller import UNIT_LIBRARY
-    from quadteleop.gaitlearn.learn import learn_library
+    from quadteleop.gaitlearn.learn import learn_schedule
 
-    cells, config, pool = _make(args)
+    cells, config, passes, pool = _make(args)
     cb, close = _progress()
     try:
-        state = learn_library(
+        states = learn_schedule(
             out,
+            passes,
             cells,
             config,
             pool=pool,
@@ -172,7 +204,7 @@ def _run(args: argparse.Namespace, out: Path) -> dict:
     finally:
         close()
         pool.close()
-    return state
+    return states
 
 
 def _learn(args: argparse.Namespace) -> int:
@@ -180,7 +212,8 @@ def _learn(args: argparse.Namespace) -> int:
     from quadteleop.gaitlearn.report import plot_roll_pitch, write_report
 
     out = Path(args.out)
-    state = _run(args, out)
+    states = _run(args, out)
+    state = states[-1]
     report = Path(args.report) if args.report else out.parent / "report"
     command = "quadteleop " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     evaluation = None
@@ -189,7 +222,7 @@ def _learn(args: argparse.Namespace) -> int:
         evaluation, summary = compare_library(out, cells=cells, workers=args.workers, progress=True)
         write_comparison(evaluation, summary, report, stem="learned_cells_walk5")
         plot_roll_pitch(out, report / "fig5_roll_pitch.png")
-    for p in write_report(state, report, evaluation, command):
+    for p in write_report(state, report, evaluation, command, passes=states):
         print(p)
     return 0
 
@@ -216,13 +249,13 @@ def _compare(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     import tempfile
 
-    from quadteleop.gaitlearn.report import timing
+    from quadteleop.gaitlearn.report import schedule_timing
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.out) if args.out else Path(tmp) / "learned.json"
         args.restart = True
-        state = _run(args, out)
-    t = timing(state)
+        states = _run(args, out)
+    t = schedule_timing(states)
     t["pool"] = "ray" if args.ray is not None else "local"
     print(json.dumps(t))
     return 0

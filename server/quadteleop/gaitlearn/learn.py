@@ -13,7 +13,15 @@ warm starts, resumable checkpoints and a process pool (or a Ray cluster) for the
   weights with ``seed_factor`` × the iterations; the other cells follow in breadth-first order
   over the grid, each starting from the best (by J) of up to two already-learned grid
   neighbours and the unit weights (evaluated in one parallel batch, together with the
-  elliptic baseline for the report). The cell ships the best point ARS evaluated.
+  elliptic baseline for the report); when the base library is a learned one (refining it,
+  as every pass of a schedule after the first does), the base's own weights for the cell are
+  a start candidate too.
+* **Mirror check**: the cell ships, of the three best points ARS evaluated (and, as
+  fall-backs, its start point and the unit weights), the one whose worse side is best, max(J at r̂, J of the mirrored weights at −r̂), because the library
+  fills −r̂ with them and the simulated robot is not exactly symmetric
+  (:func:`mirror_safe_choice`; four to six extra rollouts per cell).
+* **Schedules** (:func:`learn_schedule`, :data:`SCHEDULES`): passes run in order, each
+  refining the library the one before wrote, each with its own checkpoint.
 * **Resume**: after every ARS iteration the run's state (finished cells, the current cell's
   ARS state) is written atomically to ``<out>.ckpt.json``; a killed run started again with
   the same settings continues from the last finished iteration. The library file is rewritten
@@ -28,7 +36,7 @@ import json
 import multiprocessing as mp
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -120,6 +128,29 @@ def cell_order(cells: Iterable[tuple[int, int]]) -> list[tuple[int, int]]:
         frontier = nxt
     order += sorted(todo - set(order))
     return order
+
+
+#: how many of a cell's best points the mirror check walks at −r̂
+MIRROR_CANDIDATES = 3
+
+
+def mirror_safe_choice(
+    j: Sequence[float], j_mirror: Sequence[float], fell: Sequence[bool] | None = None
+) -> int:
+    """Index of the point to ship, given its cost ``j`` at r̂ and ``j_mirror`` at −r̂.
+
+    The library fills the −r̂ cell with the mirrored weights, so a cell is as good as its
+    worse side: choose the lowest max(J, J_mirror). The simulated robot is not exactly
+    symmetric, and at the grid's edge a shape that walks well at r̂ can fall at −r̂.
+    ``fell[k]``: candidate k falls on either side; such a point is only chosen when every
+    candidate falls, whatever the costs (with a speed wall, a slow walk can cost more than a
+    fall's penalty). Ties go to the lower ``j`` (the list is sorted by it).
+    """
+    if len(j) != len(j_mirror) or not j or (fell is not None and len(fell) != len(j)):
+        raise ValueError("need one mirrored cost (and fall flag) per candidate")
+    falls = list(fell) if fell is not None else [False] * len(j)
+    worse = [max(a, b) if np.isfinite(b) else np.inf for a, b in zip(j, j_mirror)]
+    return min(range(len(j)), key=lambda k: (bool(falls[k]), worse[k]))
 
 
 # -- rollout pools ---------------------------------------------------------------------------
@@ -240,6 +271,9 @@ class LearnConfig:
     iterations: int = 12
     seed_factor: int = 3
     seed: int = 0
+    #: before a cell is finished, walk its best points mirrored at −r̂ (the cell the library
+    #: fills with them) and ship the one whose worse side is best (see :func:`mirror_safe_choice`)
+    mirror_check: bool = True
     spec: RolloutSpec = field(default_factory=RolloutSpec)
     ars: ARSConfig = field(default_factory=ARSConfig)
 
@@ -248,6 +282,7 @@ class LearnConfig:
             "iterations": self.iterations,
             "seed_factor": self.seed_factor,
             "seed": self.seed,
+            "mirror_check": self.mirror_check,
             "spec": self.spec.as_dict(),
             "ars": self.ars.as_dict(),
             "parameters": "per-leg log w1..w5, w0 = 1 (20)",
@@ -369,7 +404,48 @@ def learn_library(
                 best = cur.get("best")
                 if p is not None and (best is None or x["j"] < best["j"]):
                     cur["best"] = x
+                if p is not None and np.isfinite(x["j"]):
+                    top = cur.setdefault("top", [])
+                    top.append({"theta": np.asarray(p).tolist(), "result": x})
+                    top.sort(key=lambda t: t["result"]["j"])
+                    del top[MIRROR_CANDIDATES:]
         return res
+
+    def mirror_check(v: float, r: float) -> dict | None:
+        """Walk the cell's best points mirrored at −r̂; choose by :func:`mirror_safe_choice`."""
+        cur = state["current"]
+        top = list(cur.get("top") or [])
+        if not config.mirror_check or not top:
+            return None
+        # fall-backs: the cell's start point and the unit weights, if not among the best
+        fallbacks = [(np.zeros(N_THETA), cur.get("unit"))]
+        if "start_theta" in cur:
+            fallbacks.insert(0, (np.asarray(cur["start_theta"]), cur.get("start")))
+        for theta, res in fallbacks:
+            if res is not None and not any(np.allclose(t["theta"], theta) for t in top):
+                top.append({"theta": theta.tolist(), "result": res})
+        if "mirror" not in cur:
+            jobs = [(None, v, -r, spec_d, meta)] + [
+                (mirror_weights(weights_from_theta(t["theta"])).tolist(), v, -r, spec_d, meta)
+                for t in top
+            ]
+            res = pool.map(jobs)
+            state["rollouts"] += len(jobs)
+            cur["rollouts"] = cur.get("rollouts", 0) + len(jobs)
+            js = [cost_against(x, res[0], config.spec) for x in res[1:]]
+            fell = [bool(t["result"]["fell"] or x["fell"]) for t, x in zip(top, res[1:])]
+            k = mirror_safe_choice([t["result"]["j"] for t in top], js, fell)
+            cur["mirror"] = {
+                "candidates": top,
+                "chosen": k,
+                "j": [t["result"]["j"] for t in top],
+                "j_mirror": js,
+                "mirror_fell": [bool(x["fell"]) for x in res[1:]],
+                "elliptic": res[0],
+                "learned": res[1 + k],
+            }
+            save()
+        return cur["mirror"]
 
     try:
         for n_cell, (i, j) in enumerate(order):
@@ -384,9 +460,14 @@ def learn_library(
             if cur is None or cur.get("cell") != key:
                 # start candidates: learned neighbours and the unit weights; plus the elliptic
                 names, points = ["elliptic", "unit"], [None, np.zeros(N_THETA)]
+                if not np.allclose(base_lib.weights[i, j], 1.0):
+                    # a learned base library (refining it): its own weights for this cell
+                    names.append("base")
+                    points.append(theta_from_weights(base_lib.weights[i, j]))
+                n_max = len(points) + 2
                 for ni, nj in ((i, j - 1), (i - 1, j), (i + 1, j), (i, j + 1)):
                     rec = state["cells"].get(cell_key(ni, nj))
-                    if rec and rec.get("status") == "done" and len(points) < 4:
+                    if rec and rec.get("status") == "done" and len(points) < n_max:
                         names.append(f"cell {cell_key(ni, nj)}")
                         points.append(np.asarray(rec["theta"]))
                 state["current"] = cur = {"cell": key, "rollouts": 0, "seconds": 0.0}
@@ -398,6 +479,8 @@ def learn_library(
                         "elliptic": res[0],
                         "start": res[k],
                         "warm_start": names[k],
+                        "start_candidates": names[1:],
+                        "start_theta": np.asarray(points[k]).tolist(),
                         "unit": res[1],
                         "ars": opt.to_dict(),
                     }
@@ -430,21 +513,29 @@ def learn_library(
                 save()
                 if progress:
                     progress("iteration", {"cell": key, **rec})
-            final = cur["best"]
+            final, theta, j_best = cur["best"], opt.best_theta, opt.best_j
+            mirror = mirror_check(v, r)
+            if mirror is not None:
+                chosen = mirror["candidates"][mirror["chosen"]]
+                final, theta = chosen["result"], np.asarray(chosen["theta"])
+                j_best = float(final["j"])
             cur["seconds"] = seconds_before + time.perf_counter() - t_cell
             state["cells"][key] = {
                 "status": "done",
                 "v": v,
                 "r": r,
-                "theta": opt.best_theta.tolist(),
-                "weights": weights_from_theta(opt.best_theta).tolist(),
+                "theta": theta.tolist(),
+                "weights": weights_from_theta(theta).tolist(),
                 "j_start": cur["start"]["j"],
-                "j_best": opt.best_j,
+                "j_best": j_best,
+                "j_ars_best": opt.best_j,
+                "mirror": mirror,
                 "learned": final,
                 "elliptic": cur["elliptic"],
                 "unit": cur["unit"],
                 "start": cur["start"],
                 "warm_start": cur["warm_start"],
+                "start_candidates": cur.get("start_candidates"),
                 "iterations": opt.iteration,
                 "history": opt.history,
                 "rollouts": cur["rollouts"],
@@ -459,3 +550,84 @@ def learn_library(
         if own_pool:
             pool.close()
     return state
+
+
+# -- schedules: passes that refine the previous pass's library -------------------------------
+@dataclass(frozen=True)
+class Pass:
+    """One pass of a schedule: ``iterations`` per cell and the cost's pitch weight and speed
+    wall (:class:`RolloutSpec` ``pitch_weight_rel``, ``speed_wall``, ``wall_penalty``)."""
+
+    iterations: int
+    pitch_weight: float = 1.0
+    speed_wall: float = 0.20
+    wall_penalty: float = 0.0
+
+    def config(self, base: LearnConfig) -> LearnConfig:
+        spec = replace(
+            base.spec,
+            pitch_weight_rel=self.pitch_weight,
+            speed_wall=self.speed_wall,
+            wall_penalty=self.wall_penalty,
+        )
+        return replace(base, iterations=self.iterations, spec=spec)
+
+
+#: ``single``: one pass from the unit weights, the learner that made the shipped
+#: ``models/gait/learned.json``. ``refine``: five passes (docs/gaitlearn.md): after the first, each
+#: pass starts every cell from the previous pass's weights (the ``base`` start candidate), a
+#: second pass with the same cost, then three that weigh pitch more and more, the last two
+#: with a speed wall that brings the slow full-speed turns inside the 25 % the library is
+#: judged by.
+SCHEDULES: dict[str, tuple[Pass, ...]] = {
+    "single": (Pass(12),),
+    "refine": (
+        Pass(12),
+        Pass(6),
+        Pass(6, pitch_weight=2.5),
+        Pass(6, pitch_weight=4.0, speed_wall=0.22, wall_penalty=100.0),
+        Pass(6, pitch_weight=6.0, speed_wall=0.22, wall_penalty=100.0),
+    ),
+}
+
+
+def pass_path(out: Path, k: int, n: int) -> Path:
+    """Library file of pass ``k`` (0-based) of ``n``: the last pass writes ``out`` itself."""
+    return out if k == n - 1 else out.with_name(f"{out.stem}.pass{k + 1}{out.suffix}")
+
+
+def learn_schedule(
+    out: str | Path,
+    passes: Sequence[Pass],
+    cells: Sequence[tuple[int, int]] | None = None,
+    config: LearnConfig | None = None,
+    pool: LocalPool | RayPool | None = None,
+    base: str | Path = UNIT_LIBRARY,
+    progress: ProgressFn | None = None,
+    restart: bool = False,
+) -> list[dict]:
+    """Run ``passes`` in order, each learning from the library the one before wrote.
+
+    Every pass is a :func:`learn_library` run with its own checkpoint, so a killed schedule
+    started again resumes in the pass it was in (finished passes are skipped without a
+    rollout). Returns the passes' checkpoint dicts.
+    """
+    if not passes:
+        raise ValueError("a schedule needs at least one pass")
+    out = Path(out)
+    config = config or LearnConfig()
+    own_pool = pool is None
+    pool = pool or LocalPool()
+    states, prev = [], Path(base)
+    try:
+        for k, ps in enumerate(passes):
+            path = pass_path(out, k, len(passes))
+            if progress:
+                progress("pass_start", {"pass": k + 1, "passes": len(passes), "out": str(path)})
+            st = learn_library(path, cells, ps.config(config), pool, prev, progress, restart)
+            states.append(st)
+            prev = path
+    finally:
+        if own_pool:
+            pool.close()
+    return states

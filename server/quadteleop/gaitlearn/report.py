@@ -45,6 +45,10 @@ def cell_rows(state: dict, evaluation: list[dict] | None = None) -> list[dict]:
             "speed_cmd": le["speed_cmd"],
             "rollout_speed_learned": le["speed"],
         }
+        m = c.get("mirror")
+        if m:  # the shipped point's cost at −r̂ (mirrored weights) and its rank by J at r̂
+            row["J_mirror"] = m["j_mirror"][m["chosen"]]
+            row["mirror_rank"] = m["chosen"]
         e = ev.get((round(c["v"], 3), round(c["r"], 3)))
         if e is not None:
             row.update(
@@ -77,6 +81,32 @@ def timing(state: dict) -> dict:
     }
 
 
+def schedule_timing(states: list[dict]) -> dict:
+    """:func:`timing` of a whole schedule: wall time and rollouts summed over its passes, a
+    cell's time summed over the passes that learned it, and each pass's own figures."""
+    if len(states) == 1:
+        return timing(states[0])
+    per_cell: dict[str, float] = {}
+    for st in states:
+        for key, c in st["cells"].items():
+            if c.get("status") == "done":
+                per_cell[key] = per_cell.get(key, 0.0) + c["seconds"]
+    wall = float(sum(st.get("wall_seconds", 0.0) for st in states))
+    rollouts = int(sum(st.get("rollouts", 0) for st in states))
+    secs = list(per_cell.values())
+    last = timing(states[-1])
+    return {
+        "cells": last["cells"],
+        "wall_seconds": wall,
+        "rollouts": rollouts,
+        "rollouts_per_second": rollouts / wall if wall > 0 else float("nan"),
+        "seconds_per_cell_mean": float(np.mean(secs)) if secs else float("nan"),
+        "seconds_per_cell_max": float(np.max(secs)) if secs else float("nan"),
+        "rollout_sim_seconds": last["rollout_sim_seconds"],
+        "passes": [timing(st) for st in states],
+    }
+
+
 def _fmt(x) -> str:
     if isinstance(x, bool):
         return "yes" if x else "no"
@@ -86,8 +116,14 @@ def _fmt(x) -> str:
 
 
 def write_report(
-    state: dict, out_dir: str | Path, evaluation: list[dict] | None = None, command: str = ""
+    state: dict,
+    out_dir: str | Path,
+    evaluation: list[dict] | None = None,
+    command: str = "",
+    passes: list[dict] | None = None,
 ) -> list[Path]:
+    """cells.csv / cells.md of the (last pass's) ``state`` and timing.json; ``passes``: every
+    pass's state of a schedule, whose timing is summed (:func:`schedule_timing`)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = cell_rows(state, evaluation)
@@ -99,7 +135,7 @@ def write_report(
             w.writeheader()
             w.writerows(rows)
         paths.append(p)
-    t = timing(state)
+    t = schedule_timing(passes) if passes else timing(state)
     p = out_dir / "timing.json"
     p.write_text(json.dumps(t, indent=1), encoding="utf-8")
     paths.append(p)
@@ -115,6 +151,13 @@ def write_report(
         f"- settings: `{json.dumps(state['config'])}`",
         "",
     ]
+    if len(t.get("passes", [])) > 1:
+        lines[-1:-1] = [
+            f"- pass {k + 1}: {x['wall_seconds']:.0f} s, {x['rollouts']} rollouts"
+            + (f"; settings `{json.dumps(st['config']['spec'])}`" if k else "")
+            for k, (x, st) in enumerate(zip(t["passes"], passes))
+        ]
+        lines.insert(-1, "- the table is the last pass's")
     if rows:
         keys = list(rows[-1].keys())
         lines.append("| " + " | ".join(keys) + " |")
