@@ -39,7 +39,8 @@ speed_margin)`` (margin 0.15, inside the 25 % the issue allows), so that a shape
 or overshoots cannot win, plus an optional wall past ``speed_wall`` = 0.20 (``wall_penalty``,
 0 by default; 100 makes it ten times steeper than the soft term: it brings every cell within
 20 %, at a price in rocking, docs/gaitlearn.md); and a fall penalty, ``fall_penalty · T · (2 − survived fraction)``,
-worse than any walking rollout.
+worse than any walk near the commanded speed (a stalled walk, or a slow one against the
+wall, can cost more: docs/gaitlearn.md).
 """
 
 from __future__ import annotations
