@@ -390,3 +390,24 @@ def test_schedule_refines_the_previous_pass_and_resumes(tmp_path):
         pool.close()
     with pytest.raises(ValueError):
         learn_schedule(out, [], [CELL], cfg)
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--speed-wall-penalty", "100"], "--schedule single"),
+        (["--objective", "tilt"], "--schedule single"),
+        (["--iterations", "0"], "at least 1"),
+    ],
+)
+def test_learn_gaits_cli_refuses_conflicting_schedule_options(tmp_path, extra, message):
+    out = subprocess.run(
+        [sys.executable, "-m", "quadteleop.cli", "learn-gaits", "--schedule", "refine"]
+        + extra
+        + ["--out", str(tmp_path / "lib.json")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode != 0 and message in out.stderr
+    assert not (tmp_path / "lib.json").exists()
