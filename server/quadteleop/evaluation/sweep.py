@@ -72,6 +72,14 @@ def smoother_sweep(
             "learned_faster_than_matched": faster}
 
 
+def _stability_cells(s: dict, digits: int) -> str:
+    """Table cells: falls | mean peak roll | mean peak pitch | time to the target."""
+    return (
+        f"{s['falls']} | {s['peak_roll_rad']:.{digits}f} | {s['peak_pitch_rad']:.{digits}f} | "
+        f"{_fmt_time(s['time_to_target_s'])}"
+    )
+
+
 def sweep_markdown(out: dict) -> str:
     fmt = _fmt_time
     lines = [
@@ -80,13 +88,11 @@ def sweep_markdown(out: dict) -> str:
         "|:---|---:|---:|---:|---:|---:|---:|",
     ]
     lr = out["learned"]
-    lines.append(f"| learned | – | {lr['falls']} | {lr['peak_roll_rad']:.3f} | "
-                 f"{lr['peak_pitch_rad']:.3f} | {fmt(lr['time_to_target_s'])} | "
-                 f"{lr['never_reached']} |")
+    lines.append(f"| learned | – | {_stability_cells(lr, 3)} | {lr['never_reached']} |")
     for r in out["smoother"]:
-        lines.append(f"| smoother | {r['scale']:g} | {r['falls']} | {r['peak_roll_rad']:.3f} | "
-                     f"{r['peak_pitch_rad']:.3f} | {fmt(r['time_to_target_s'])} | "
-                     f"{r['never_reached']} |")
+        lines.append(
+            f"| smoother | {r['scale']:g} | {_stability_cells(r, 3)} | {r['never_reached']} |"
+        )
     m = out["matched"]
     if m is None:
         lines.append("\nNo smoother setting tried is as stable as the learned filter.")
@@ -167,23 +173,19 @@ def expert_style_sweep(
 
 
 def expert_sweep_markdown(out: dict) -> str:
-    fmt = _fmt_time
     lines = [
         "| source | v_rise_s | v_tau_s | r_ramp_s | dip_s | dip_depth | falls | peak roll (rad) "
         "| peak pitch (rad) | time to 90 % target (s) | beats smoother |",
         "|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|",
     ]
     s = out["smoother"]
-    lines.append(f"| smoother (defaults) | – | – | – | – | – | {s['falls']} | "
-                 f"{s['peak_roll_rad']:.4f} | {s['peak_pitch_rad']:.4f} | "
-                 f"{fmt(s['time_to_target_s'])} | – |")
+    lines.append(f"| smoother (defaults) | – | – | – | – | – | {_stability_cells(s, 4)} | – |")
     for r in out["experts"]:
         st = r["style"]
         name = "expert (shipped)" if not r["override"] else "expert"
         lines.append(
             f"| {name} | {st['v_rise_s']:g} | {st['v_tau_s']:g} | {st['r_ramp_s']:g} | "
-            f"{st['dip_s']:g} | {st['dip_depth']:g} | {r['falls']} | {r['peak_roll_rad']:.4f} | "
-            f"{r['peak_pitch_rad']:.4f} | {fmt(r['time_to_target_s'])} | "
+            f"{st['dip_s']:g} | {st['dip_depth']:g} | {_stability_cells(r, 4)} | "
             f"{'yes' if r['beats_smoother'] else 'no'} |"
         )
     return "\n".join(lines)

@@ -115,9 +115,7 @@ def _make(args: argparse.Namespace):
     specs = {"paper": PAPER_SPEC, "tilt": TILT_SPEC, "relative": RolloutSpec()}
     spec = specs[args.objective]
     passes = list(SCHEDULES[args.schedule])
-    if args.iterations is not None:
-        if args.iterations < 1:
-            raise SystemExit("learn-gaits: --iterations must be at least 1")
+    if args.iterations is not None:  # Pass checks the value
         passes[0] = dataclasses.replace(passes[0], iterations=args.iterations)
     if args.speed_wall_penalty is not None:  # RolloutSpec checks the value
         if len(passes) > 1:

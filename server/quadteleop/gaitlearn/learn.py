@@ -563,6 +563,10 @@ class Pass:
     speed_wall: float = 0.20
     wall_penalty: float = 0.0
 
+    def __post_init__(self) -> None:
+        if not (isinstance(self.iterations, int) and self.iterations >= 1):
+            raise ValueError(f"a pass needs at least 1 iteration per cell, got {self.iterations}")
+
     def config(self, base: LearnConfig) -> LearnConfig:
         spec = replace(
             base.spec,

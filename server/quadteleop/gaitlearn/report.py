@@ -65,27 +65,9 @@ def cell_rows(state: dict, evaluation: list[dict] | None = None) -> list[dict]:
     return rows
 
 
-def timing(state: dict) -> dict:
-    cells = [c for c in state["cells"].values() if c.get("status") == "done"]
-    secs = [c["seconds"] for c in cells]
-    wall = float(state.get("wall_seconds", 0.0))
-    return {
-        "cells": len(cells),
-        "wall_seconds": wall,
-        "rollouts": int(state.get("rollouts", 0)),
-        "rollouts_per_second": state.get("rollouts", 0) / wall if wall > 0 else float("nan"),
-        "seconds_per_cell_mean": float(np.mean(secs)) if secs else float("nan"),
-        "seconds_per_cell_max": float(np.max(secs)) if secs else float("nan"),
-        "rollout_sim_seconds": state["config"]["spec"]["stand_seconds"]
-        + state["config"]["spec"]["walk_seconds"],
-    }
-
-
-def schedule_timing(states: list[dict]) -> dict:
-    """:func:`timing` of a whole schedule: wall time and rollouts summed over its passes, a
-    cell's time summed over the passes that learned it, and each pass's own figures."""
-    if len(states) == 1:
-        return timing(states[0])
+def _summed_timing(states: list[dict]) -> dict:
+    """Wall time and rollouts summed over ``states``, a cell's time summed over the states
+    that learned it; cells and rollout length of the last state."""
     per_cell: dict[str, float] = {}
     for st in states:
         for key, c in st["cells"].items():
@@ -94,17 +76,30 @@ def schedule_timing(states: list[dict]) -> dict:
     wall = float(sum(st.get("wall_seconds", 0.0) for st in states))
     rollouts = int(sum(st.get("rollouts", 0) for st in states))
     secs = list(per_cell.values())
-    last = timing(states[-1])
+    last = states[-1]
+    spec = last["config"]["spec"]
     return {
-        "cells": last["cells"],
+        "cells": sum(c.get("status") == "done" for c in last["cells"].values()),
         "wall_seconds": wall,
         "rollouts": rollouts,
         "rollouts_per_second": rollouts / wall if wall > 0 else float("nan"),
         "seconds_per_cell_mean": float(np.mean(secs)) if secs else float("nan"),
         "seconds_per_cell_max": float(np.max(secs)) if secs else float("nan"),
-        "rollout_sim_seconds": last["rollout_sim_seconds"],
-        "passes": [timing(st) for st in states],
+        "rollout_sim_seconds": spec["stand_seconds"] + spec["walk_seconds"],
     }
+
+
+def timing(state: dict) -> dict:
+    """Wall time, rollouts, rollouts per second and time per cell of one run."""
+    return _summed_timing([state])
+
+
+def schedule_timing(states: list[dict]) -> dict:
+    """:func:`timing` of a whole schedule: wall time and rollouts summed over its passes, a
+    cell's time summed over the passes that learned it, and each pass's own figures."""
+    if len(states) == 1:
+        return timing(states[0])
+    return {**_summed_timing(states), "passes": [timing(st) for st in states]}
 
 
 def _fmt(x) -> str:
