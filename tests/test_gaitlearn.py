@@ -398,6 +398,7 @@ def test_schedule_refines_the_previous_pass_and_resumes(tmp_path):
         (["--speed-wall-penalty", "100"], "--schedule single"),
         (["--objective", "tilt"], "--schedule single"),
         (["--iterations", "0"], "at least 1"),
+        (["--mirror-repair", "-1"], "mirror_repair must be"),
     ],
 )
 def test_learn_gaits_cli_refuses_conflicting_schedule_options(tmp_path, extra, message):
@@ -411,3 +412,61 @@ def test_learn_gaits_cli_refuses_conflicting_schedule_options(tmp_path, extra, m
     )
     assert out.returncode != 0 and message in out.stderr
     assert not (tmp_path / "lib.json").exists()
+
+
+class _EdgeCellPool:
+    """A stand-in rollout pool for the mirror repair, like the grid's edge cells: at r̂ every
+    point walks, at a cost that pulls θ0 towards 1; at −r̂ a point with θ0 > 0.25 falls (the
+    sooner the larger θ0), so the best points ARS finds stand on one side only."""
+
+    def __init__(self, spec: RolloutSpec) -> None:
+        self.t = counted_steps(spec)
+        self.fall_penalty = spec.fall_penalty
+
+    def _one(self, weights, v, r) -> dict:
+        nan = float("nan")
+        base = {"j": nan, "j_paper": nan, "speed": 0.3, "speed_cmd": 0.3, "pitch_amplitude": 0.01}
+        if weights is None:  # the elliptic reference
+            return {**base, "energy": 1.0, "roll_amplitude": 0.01, "speed_error": 0.0, "fell": False}
+        w = np.asarray(weights)
+        th0 = theta_from_weights(w if r > 0 else mirror_weights(w))[0]  # the cell's own θ0
+        if r < 0 and th0 > 0.25:
+            j = self.fall_penalty * self.t * (2 - max(0.0, 1.25 - th0))
+            return {**base, "j": j, "energy": nan, "roll_amplitude": nan, "pitch_amplitude": nan,
+                    "speed_error": nan, "fell": True}
+        q = 0.5 + 2.0 * (th0 - 1.0) ** 2
+        return {**base, "energy": 1.0, "roll_amplitude": 0.01 * q, "speed_error": 0.0, "fell": False}
+
+    def map(self, jobs):
+        return [self._one(w, v, r) for w, v, r, _spec, _meta in jobs]
+
+    def close(self) -> None:
+        pass
+
+
+def test_mirror_repair_finds_a_point_that_stands_on_both_sides(tmp_path):
+    cfg = LearnConfig(iterations=4, seed_factor=1, spec=FAST_SPEC, ars=FAST_ARS, mirror_repair=6)
+    state = learn_library(tmp_path / "lib.json", [CELL], cfg, pool=_EdgeCellPool(FAST_SPEC))
+    rec = state["cells"]["7,5"]
+    m = rec["mirror"]
+    # the three best points ARS found all fall mirrored (θ0 > 0.25), so the repair ran ...
+    assert all(m["mirror_fell"][:3]) and all(c["theta"][0] > 0.25 for c in m["candidates"][:3])
+    rep = m["repair"]
+    assert rep["done"] and rep["iterations"] == 6
+    assert rep["rollouts"] == 2 * (1 + 6 * 2 * FAST_ARS.n_directions)
+    # ... and its best point, which stands on both sides and beats the unit weights, ships
+    assert m["chosen"] == len(m["candidates"]) - 1
+    shipped = np.asarray(rec["theta"])
+    assert np.allclose(shipped, m["candidates"][-1]["theta"]) and 0 < shipped[0] <= 0.25
+    assert not rep["best"]["fell"] and not m["mirror_fell"][-1]
+    assert max(m["j"][-1], m["j_mirror"][-1]) < rec["unit"]["j"]
+    assert rec["learned"]["j"] == pytest.approx(m["j"][-1])
+    assert m["learned"]["j"] == pytest.approx(m["j_mirror"][-1])
+    # without the repair the cell falls back to the unit weights: they stand, but cost more
+    cfg0 = LearnConfig(iterations=4, seed_factor=1, spec=FAST_SPEC, ars=FAST_ARS, mirror_repair=0)
+    st0 = learn_library(tmp_path / "lib0.json", [CELL], cfg0, pool=_EdgeCellPool(FAST_SPEC))
+    m0 = st0["cells"]["7,5"]["mirror"]
+    assert "repair" not in m0 and not m0["mirror_fell"][m0["chosen"]]
+    assert np.allclose(st0["cells"]["7,5"]["theta"], 0.0)
+    with pytest.raises(ValueError, match="mirror_repair"):
+        LearnConfig(mirror_repair=-1)

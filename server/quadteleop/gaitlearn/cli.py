@@ -71,6 +71,14 @@ def _learn_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="ship each cell's best point without walking it mirrored at -r",
     )
+    p.add_argument(
+        "--mirror-repair",
+        type=int,
+        default=8,
+        metavar="N",
+        help="ARS iterations on the two-sided cost at a cell whose best points all fall "
+        "mirrored (default 8; 0: none)",
+    )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -126,7 +134,12 @@ def _make(args: argparse.Namespace):
         passes[0] = dataclasses.replace(passes[0], wall_penalty=args.speed_wall_penalty)
     if args.objective != "relative" and len(passes) > 1:
         raise SystemExit("learn-gaits: --objective tilt|paper needs --schedule single")
-    config = LearnConfig(seed=args.seed, spec=spec, mirror_check=not args.no_mirror_check)
+    config = LearnConfig(  # LearnConfig checks --mirror-repair
+        seed=args.seed,
+        spec=spec,
+        mirror_check=not args.no_mirror_check,
+        mirror_repair=args.mirror_repair,
+    )
     if args.ray is not None:
         pool = RayPool(args.workers, args.ray or None)
     else:

@@ -20,6 +20,10 @@ warm starts, resumable checkpoints and a process pool (or a Ray cluster) for the
   fall-backs, its start point and the unit weights), the one whose worse side is best, max(J at r̂, J of the mirrored weights at −r̂), because the library
   fills −r̂ with them and the simulated robot is not exactly symmetric
   (:func:`mirror_safe_choice`; four to six extra rollouts per cell).
+* **Mirror repair**: when every one of those best points falls on one side, the cell runs
+  ``mirror_repair`` (8) more ARS iterations on the two-sided cost max(J at r̂, J of the
+  mirrored weights at −r̂), from its best point, and the repair's best point joins the
+  candidates (16 rollouts an iteration, at the few edge cells that need it).
 * **Schedules** (:func:`learn_schedule`, :data:`SCHEDULES`): passes run in order, each
   refining the library the one before wrote, each with its own checkpoint.
 * **Resume**: after every ARS iteration the run's state (finished cells, the current cell's
@@ -274,8 +278,15 @@ class LearnConfig:
     #: before a cell is finished, walk its best points mirrored at −r̂ (the cell the library
     #: fills with them) and ship the one whose worse side is best (see :func:`mirror_safe_choice`)
     mirror_check: bool = True
+    #: ARS iterations of the two-sided repair at a cell whose best points all fall on one
+    #: side (0: no repair; only with the mirror check)
+    mirror_repair: int = 8
     spec: RolloutSpec = field(default_factory=RolloutSpec)
     ars: ARSConfig = field(default_factory=ARSConfig)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.mirror_repair, int) and self.mirror_repair >= 0):
+            raise ValueError(f"mirror_repair must be an integer >= 0, got {self.mirror_repair!r}")
 
     def as_dict(self) -> dict:
         return {
@@ -283,6 +294,7 @@ class LearnConfig:
             "seed_factor": self.seed_factor,
             "seed": self.seed,
             "mirror_check": self.mirror_check,
+            "mirror_repair": self.mirror_repair if self.mirror_check else 0,
             "spec": self.spec.as_dict(),
             "ars": self.ars.as_dict(),
             "parameters": "per-leg log w1..w5, w0 = 1 (20)",
@@ -447,6 +459,64 @@ def learn_library(
             save()
         return cur["mirror"]
 
+    def mirror_repair(v: float, r: float, i: int, j: int) -> None:
+        """When every best point falls on one side, ARS on the two-sided cost (the worse
+        side, max(J at r̂, J mirrored at −r̂)) from the best point; its best joins the
+        candidates and the choice is made again. Resumable per iteration."""
+        cur = state["current"]
+        m = cur.get("mirror")
+        n_top = min(len(cur.get("top") or []), MIRROR_CANDIDATES)
+        if m is None or config.mirror_repair < 1 or m.get("repair", {}).get("done"):
+            return
+        falls = [t["result"]["fell"] or f for t, f in zip(m["candidates"], m["mirror_fell"])]
+        if not all(falls[:n_top]):
+            return
+        rep = m.setdefault("repair", {"iterations": 0, "rollouts": 0, "best": None})
+        ell = (m["elliptic"], cur["elliptic"])  # at −r̂, at r̂
+
+        def two_sided(points: Sequence[np.ndarray]) -> list[float]:
+            jobs = []
+            for p in points:
+                w = weights_from_theta(p)
+                jobs += [(w.tolist(), v, r, spec_d, meta), (mirror_weights(w).tolist(), v, -r, spec_d, meta)]
+            res = pool.map(jobs)
+            state["rollouts"] += len(jobs)
+            cur["rollouts"] = cur.get("rollouts", 0) + len(jobs)
+            rep["rollouts"] += len(jobs)
+            costs = []
+            for p, a, b in zip(points, res[0::2], res[1::2]):
+                a["j"], b["j"] = cost_against(a, ell[1], config.spec), cost_against(b, ell[0], config.spec)
+                worse = max(a["j"], b["j"])
+                fell = bool(a["fell"] or b["fell"])
+                best = rep["best"]
+                if best is None or (fell, worse) < (best["fell"], max(best["j"], best["j_mirror"])):
+                    rep["best"] = {"theta": np.asarray(p).tolist(), "result": a, "mirrored": b,
+                                   "j": a["j"], "j_mirror": b["j"], "fell": fell}
+                costs.append(worse)
+            return costs
+
+        if "ars" in rep:
+            opt = ARS.from_dict(rep["ars"])
+        else:
+            start = np.asarray(m["candidates"][0]["theta"])
+            opt = ARS(config.ars, start, two_sided([start])[0])
+        while opt.iteration < config.mirror_repair:
+            rng = np.random.default_rng([config.seed, i, j, 1000 + opt.iteration])
+            opt.step(two_sided, rng)
+            rep["ars"] = opt.to_dict()
+            rep["iterations"] = opt.iteration
+            save()
+        best = rep["best"]
+        m["candidates"].append({"theta": best["theta"], "result": best["result"]})
+        m["j"].append(best["j"])
+        m["j_mirror"].append(best["j_mirror"])
+        m["mirror_fell"].append(bool(best["mirrored"]["fell"]))
+        falls.append(best["fell"])
+        m["chosen"] = k = mirror_safe_choice(m["j"], m["j_mirror"], falls)
+        m["learned"] = best["mirrored"] if k == len(m["j"]) - 1 else m["learned"]
+        rep["done"] = True
+        save()
+
     try:
         for n_cell, (i, j) in enumerate(order):
             key = cell_key(i, j)
@@ -515,6 +585,7 @@ def learn_library(
                     progress("iteration", {"cell": key, **rec})
             final, theta, j_best = cur["best"], opt.best_theta, opt.best_j
             mirror = mirror_check(v, r)
+            mirror_repair(v, r, i, j)
             if mirror is not None:
                 chosen = mirror["candidates"][mirror["chosen"]]
                 final, theta = chosen["result"], np.asarray(chosen["theta"])

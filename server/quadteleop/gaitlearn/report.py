@@ -49,6 +49,7 @@ def cell_rows(state: dict, evaluation: list[dict] | None = None) -> list[dict]:
         if m:  # the shipped point's cost at −r̂ (mirrored weights) and its rank by J at r̂
             row["J_mirror"] = m["j_mirror"][m["chosen"]]
             row["mirror_rank"] = m["chosen"]
+            row["mirror_repair"] = int(m.get("repair", {}).get("iterations", 0))
         e = ev.get((round(c["v"], 3), round(c["r"], 3)))
         if e is not None:
             row.update(
