@@ -333,8 +333,11 @@ def test_expert_style_sweep_on_the_tiny_suite():
     out = expert_style_sweep(styles, suite="tiny", workers=1)
     shipped, slow = out["experts"]
     assert shipped["style"]["v_rise_s"] != 2.0 and slow["style"]["v_rise_s"] == 2.0
-    # a 2 s speed-up cannot reach the target sooner than the shipped style, nor beat the smoother
-    assert slow["time_to_target_s"] > shipped["time_to_target_s"]
+    # a 2 s speed-up cannot reach the target sooner than the shipped style, nor beat the smoother:
+    # it gets there later, or not at all within the short run (the mean time then covers only
+    # the cases that did get there, so a run that never does counts as slower)
+    assert shipped["never_reached"] == 0
+    assert slow["never_reached"] > 0 or slow["time_to_target_s"] > shipped["time_to_target_s"]
     assert slow["beats_smoother"] is False
     assert out["smoother"]["runs"] == shipped["runs"] == 2
     md = expert_sweep_markdown(out)

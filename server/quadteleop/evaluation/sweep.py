@@ -150,7 +150,9 @@ def expert_style_sweep(
     This is how the shipped ``ExpertStyle`` was chosen: the filter copies its expert, so
     the expert decides whether the filter can be both as stable as the smoother and faster.
     Per style: the :func:`_summary` figures plus ``beats_smoother`` (no more falls, mean peak
-    roll and pitch no higher, mean time to the target lower than the smoother's).
+    roll and pitch no higher, no more cases that never reach the target, and a lower mean
+    time to it than the smoother's; the mean covers only the cases that got there, so a
+    style that never gets there in some case cannot win on the others).
     """
     from dataclasses import asdict
 
@@ -166,7 +168,12 @@ def expert_style_sweep(
                         expert_style=st or None)
         s = _summary(res, "expert")
         t, t_ref = s["time_to_target_s"], smoother["time_to_target_s"]
-        beats = _as_stable(s, smoother) and None not in (t, t_ref) and t < t_ref
+        beats = (
+            _as_stable(s, smoother)
+            and s["never_reached"] <= smoother["never_reached"]
+            and None not in (t, t_ref)
+            and t < t_ref
+        )
         rows.append({"override": st, "style": asdict(style), **s,
                      "beats_smoother": bool(beats)})
     return {"suite": suite, "smoother": smoother, "experts": rows}
