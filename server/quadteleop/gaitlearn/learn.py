@@ -465,7 +465,7 @@ def learn_library(
         candidates and the choice is made again. Resumable per iteration."""
         cur = state["current"]
         m = cur.get("mirror")
-        n_top = min(len(cur.get("top") or []), MIRROR_CANDIDATES)
+        n_top = len(cur.get("top") or [])  # the ARS points lead the candidates (≤ 3)
         if m is None or config.mirror_repair < 1 or m.get("repair", {}).get("done"):
             return
         falls = [t["result"]["fell"] or f for t, f in zip(m["candidates"], m["mirror_fell"])]
