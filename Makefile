@@ -1,14 +1,16 @@
 # quadteleop: two commands for a fresh machine.
-#   make run   installs everything and starts the product on the embedded simulator
-#   make test  installs everything and runs the test suite
+#   make run   installs everything and starts the dashboard server on the embedded simulator
+#   make test  installs everything and runs the test suite (unit, integration and browser e2e)
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+WEB_STAMP := web/node_modules/.package-lock.json
+ARGS ?=
 
-.PHONY: install run test test-all bench lint clean
+.PHONY: install run test test-all bench lint clean demo
 
-install: $(STAMP)
+install: $(STAMP) $(WEB_STAMP)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,11 +18,19 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[dev]'
 	touch $(STAMP)
 
+# the page's libraries (nipplejs, uPlot), from the lockfile; served by the app, never a CDN
+$(WEB_STAMP): web/package.json web/package-lock.json
+	cd web && npm ci --no-audit --no-fund --loglevel=error
+	touch $(WEB_STAMP)
+
 run: install
+	$(VENV)/bin/quadteleop serve $(ARGS)
+
+demo: install
 	$(VENV)/bin/quadteleop demo --loops 1
 
 test: install
-	$(PY) -m pytest
+	$(PY) -m pytest -m "not slow and not benchmark"
 
 test-all: install
 	$(PY) -m pytest -m "slow or not slow"
@@ -29,4 +39,4 @@ lint: install
 	$(VENV)/bin/ruff check server tests
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info web/node_modules
