@@ -21,6 +21,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "quadteleop.demos.cli",
     "quadteleop.filter.cli",
     "quadteleop.evaluation.cli",
+    "quadteleop.app.cli",
+    "quadteleop.bridge.cli",
 )
 
 

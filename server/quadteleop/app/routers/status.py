@@ -1,0 +1,52 @@
+"""``GET /api/status``: the loop's statistics, the backend, the filter, the driver, the clients."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends
+from pydantic import BaseModel
+
+from quadteleop import __version__
+
+from ..context import AppContext, get_ctx
+
+router = APIRouter(prefix="/api", tags=["status"])
+
+
+class Status(BaseModel):
+    version: str
+    backend: str
+    loop: dict[str, Any]
+    loop_alive: bool
+    loop_restarts: int
+    filter: dict[str, Any]
+    driver: str | None
+    clients: list[dict[str, Any]]
+    safety: dict[str, Any]
+    robot: dict[str, Any]
+    viser_port: int | None
+    link: dict[str, Any] | None = None
+    model_error: str | None = None
+
+
+@router.get("/status", response_model=Status)
+def status(ctx: Annotated[AppContext, Depends(get_ctx)]) -> Status:
+    st = ctx.loop.latest or {}
+    hub = ctx.hub.status()
+    safety = st.get("safety") or {}
+    return Status(
+        version=__version__,
+        backend=ctx.settings.backend,
+        loop=st.get("loop") or {},
+        loop_alive=ctx.loop.alive,
+        loop_restarts=ctx.loop.restarts,
+        filter=st.get("filter") or {},
+        driver=hub["driver"],
+        clients=hub["clients"],
+        safety=safety,
+        robot=st.get("robot") or {},
+        viser_port=ctx.settings.viser_port if ctx.scene is not None else None,
+        link=safety.get("link"),
+        model_error=ctx.loop.last_model_error,
+    )
