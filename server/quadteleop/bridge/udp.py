@@ -7,6 +7,11 @@ reads every datagram already waiting, and returns the newest valid state. ``link
 says whether the link is up (a valid state within ``lost_after_s``, and the robot does not
 report its own watchdog) and gives the link statistics.
 
+Its own safety rule, below the loop's gate: while no valid state has arrived for
+``lost_after_s``, every command it sends is "stand" (``CMD_STAND``, standing targets or a
+zero velocity), whatever the loop passes in. Re-arming after the link returns (a fresh
+deadman press) is the loop's gate.
+
 Example::
 
     >>> robot = UdpBackend("127.0.0.1", 9870)            # a fake-robot listening there
@@ -134,6 +139,7 @@ class UdpBackend:
         self.seq = 0
         self.tx = 0
         self.send_errors = 0
+        self.held_ticks = 0  # commands sent as "stand" (after reset, or while the link is down)
         self.reset_gen = 0
         self._stand = True
         self._tick = 0
@@ -183,11 +189,12 @@ class UdpBackend:
         self._stand = False
 
     def step(self) -> RobotState:
-        """Send this tick's command (if due) and return the newest valid state; never blocks."""
+        """Read what has arrived, send this tick's command (if due; "stand" while the link is
+        down) and return the newest valid state. Never blocks."""
+        self._drain()
         if self.mode == "joint" or self._tick % VELOCITY_EVERY == 0:
             self._send()
         self._tick += 1
-        self._drain()
         return self.read_state()
 
     def read_state(self) -> RobotState:
@@ -213,15 +220,22 @@ class UdpBackend:
         self.close()
 
     # -- the link ------------------------------------------------------------------------
+    def _fresh(self, now: int) -> bool:
+        age = self.rx.age_us(now)
+        return age is not None and age <= self.lost_after_us
+
     def _send(self) -> None:
-        flags = CMD_STAND if self._stand else 0
         t = now_us()
+        # the bridge's own safety rule: no motion while the link is down, whatever the loop asks
+        stand = self._stand or not self._fresh(t)
+        self.held_ticks += stand
+        flags = CMD_STAND if stand else 0
         if self.mode == "joint":
-            q = self._stand_q if self._stand else self._q
+            q = self._stand_q if stand else self._q
             pkt = JointCommand(self.session, self.seq, t, tuple(q.tolist()), self.kp, self.kd,
                                self.reset_gen, flags)
         else:
-            v, r = (0.0, 0.0) if self._stand else self._vr
+            v, r = (0.0, 0.0) if stand else self._vr
             pkt = VelocityCommand(self.session, self.seq, t, v, r, self.reset_gen, flags)
         data = encode(pkt)
         self.seq = (self.seq + 1) & 0xFFFFFFFF
