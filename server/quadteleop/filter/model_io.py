@@ -13,6 +13,7 @@ problem.
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 FORMAT = "quadteleop-filter"
@@ -57,6 +58,11 @@ def load_model(path: str | Path):
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no such filter model: {path}")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip; a cut-off file has no directory
+        raise ModelFileError(
+            f"{path}: not a readable quadteleop filter model (not a torch archive: the file is "
+            "corrupt, truncated or of another kind)"
+        )
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch.load raises many types on a corrupt file
@@ -79,8 +85,9 @@ def load_model(path: str | Path):
         net = build_network(arch, **config)
         net.load_state_dict(blob["state_dict"], strict=True)
     except (TypeError, KeyError, RuntimeError) as exc:
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
         raise ModelFileError(
-            f"{path}: weights do not match architecture {arch!r}: {str(exc).splitlines()[0]}"
+            f"{path}: weights do not match architecture {arch!r}: {' '.join(lines[:2])[:300]}"
         ) from None
     net.eval()
     return net, arch, config, blob.get("card") or {}
