@@ -30,7 +30,9 @@ from .settings import Settings
 log = logging.getLogger("quadteleop.hub")
 
 HISTORY_S = 10.0
-PRIORITY_MAX = 64
+#: errors, driver changes and cues waiting for a client (bounded; the rate limit keeps
+#: errors to about 500 a second)
+PRIORITY_MAX = 1024
 #: per client: at most this many messages a second; the excess is dropped
 RATE_LIMIT = 500
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter, Depends, HTTPException
 from pydantic import BaseModel
 
 from quadteleop import __version__
@@ -50,3 +50,13 @@ def status(ctx: Annotated[AppContext, Depends(get_ctx)]) -> Status:
         link=safety.get("link"),
         model_error=ctx.loop.last_model_error,
     )
+
+
+@router.get("/scene")
+def scene(ctx: Annotated[AppContext, Depends(get_ctx)]) -> dict[str, Any]:
+    """The viser scene as the server holds it: the robot base's pose, read back from its
+    handle, and the scene's update cost."""
+    if ctx.scene is None:
+        raise HTTPException(status_code=404, detail="the viser scene is off (--no-viser)")
+    return {"base_position": [float(x) for x in ctx.scene.base_position()],
+            "stats": ctx.scene.stats, "port": ctx.settings.viser_port}
