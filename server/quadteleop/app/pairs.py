@@ -168,9 +168,10 @@ class PairStore:
 
     def _meta(self, p: Path) -> dict:
         try:
-            return json.loads(Path(str(p) + ".json").read_text(encoding="utf-8"))
+            meta = json.loads(Path(str(p) + ".json").read_text(encoding="utf-8"))
         except (OSError, ValueError):
-            return {"id": p.stem, "manoeuvre": "unknown", "source": "human"}
+            meta = {"manoeuvre": "unknown", "source": "human"}
+        return {**meta, "id": p.stem}  # the file's name is the id, whatever the side-car says
 
     def get(self, pair_id: str) -> dict:
         return self._meta(self._path(pair_id))
