@@ -279,7 +279,8 @@ def all_joint_angles(motors: np.ndarray, passive: FiveBarPassive) -> dict[str, f
 
 def swing_segments(controller, v_hat: float, r_hat: float, samples: int = 24,
                    params: Stoch2Params = DEFAULT_PARAMS) -> np.ndarray:
-    """Each foot's swing path for a command, as (4·(samples−1), 2, 3) segments (m, base frame).
+    """Each foot's swing path for a command, as (4·(samples−1), 2, 3) segments (m, base frame);
+    ``samples`` points per leg at phases ``linspace(0, 0.5, samples)``.
 
     ``controller`` is a :class:`~quadteleop.gait.controller.GaitController`; its per-leg
     (ψ, step length, weights) for the command give the curve the controller follows: the
@@ -287,8 +288,8 @@ def swing_segments(controller, v_hat: float, r_hat: float, samples: int = 24,
     by the hip's position. The foot point is the foot sphere's centre.
     """
     legs = controller._legs_for(float(v_hat), float(r_hat))
-    phases = np.linspace(0.0, 0.5, samples, endpoint=False)
-    phases = np.append(phases, 0.4999)
+    # phase 0.5 is the swing's end: bezier_foot gives it from the stance line, continuously
+    phases = np.linspace(0.0, 0.5, samples)
     out = []
     for k, (psi, sl, weights) in enumerate(legs):
         if controller.kind == "elliptic":
@@ -355,7 +356,8 @@ UNIT_MESHES = {"box": unit_box, "cylinder": unit_cylinder, "sphere": unit_sphere
 class BaseTrail:
     """The base's path over the last ``seconds``, as a fixed-size set of line segments.
 
-    Points are kept every ``spacing`` seconds of state time; :meth:`add` says when the
+    Points are kept every ``spacing`` seconds of state time, and the newest position ends
+    the line; :meth:`add` says when the
     drawing is due again (every ``redraw`` seconds, or after a reset when time goes back).
     The segments lie ``height`` above the ground (the base's x, y), and their number never
     changes: unused ones collapse onto the oldest point, so the scene sends only points.
@@ -367,6 +369,7 @@ class BaseTrail:
         self.points = int(round(seconds / spacing)) + 1
         self._xy: list[tuple[float, float]] = []
         self._t: list[float] = []
+        self._head: tuple[float, float] | None = None  # the newest position, always drawn
         self._drawn = -math.inf
 
     def add(self, t: float, pos: np.ndarray) -> bool:
@@ -377,6 +380,7 @@ class BaseTrail:
         if reset:
             self._xy.clear()
             self._t.clear()
+        self._head = (float(pos[0]), float(pos[1]))
         if not self._t or t - self._t[-1] >= self.spacing:
             self._xy.append((float(pos[0]), float(pos[1])))
             self._t.append(t)
@@ -396,9 +400,12 @@ class BaseTrail:
 
     def segments(self) -> np.ndarray | None:
         """(points − 1, 2, 3) float32 segments, or None with fewer than two points."""
-        if len(self._xy) < 2:
+        kept = self._xy[-(self.points - 1):]
+        if self._head is not None and (not kept or kept[-1] != self._head):
+            kept = kept + [self._head]
+        if len(kept) < 2:
             return None
-        xy = np.array(self._xy[-self.points:], dtype=np.float32)
+        xy = np.array(kept, dtype=np.float32)
         full = np.empty((self.points, 3), np.float32)
         full[: self.points - len(xy), :2] = xy[0]
         full[self.points - len(xy):, :2] = xy
