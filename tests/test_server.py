@@ -16,6 +16,7 @@ import time
 import httpx
 import pytest
 import websockets
+
 from live import LiveServer, free_port
 from wsclient import Driver
 
@@ -293,3 +294,22 @@ def test_viser_serves_and_its_base_follows_the_robot(server):
     b0, b1, x = run(go())
     assert b1[0] - b0[0] > 0.2
     assert abs(b1[0] - x) < 0.1
+
+
+def test_a_dead_loop_process_is_restarted_e_stopped(tmp_path):
+    import os
+    import signal
+
+    with LiveServer(tmp_path, viser=False) as srv:
+        pid = status(srv)["loop_pid"]
+        os.kill(pid, signal.SIGKILL)
+        deadline = time.monotonic() + 60
+        st = status(srv)
+        while time.monotonic() < deadline:
+            st = status(srv)
+            if st["loop_restarts"] == 1 and st["loop_alive"] and st["loop"].get("ticks", 0) > 0 \
+                    and st["safety"].get("estop"):
+                break
+            time.sleep(0.2)
+        assert st["loop_restarts"] == 1 and st["loop_pid"] != pid
+        assert st["safety"]["estop"], "a restarted loop must hold the robot until cleared"

@@ -57,3 +57,35 @@ def _serve(args: argparse.Namespace) -> int:
                             ws_max_size=1 << 20, ws_ping_interval=5.0, ws_ping_timeout=10.0)
     uvicorn.Server(config).run()
     return 0
+
+
+def register_bench(bench: argparse._SubParsersAction) -> None:
+    p = bench.add_parser("serve-loop", help="loop period error and server CPU, idle and with "
+                         "one driver + N viewers (a real server)")
+    p.add_argument("--seconds", type=float, default=60.0)
+    p.add_argument("--viewers", type=int, default=10)
+    p.add_argument("--baseline-seconds", type=float, default=15.0)
+    p.set_defaults(handler=_bench_loop)
+    p = bench.add_parser("serve-latency", help="input-to-echo round trip against ping/pong "
+                         "(a real server, one driver + N viewers)")
+    p.add_argument("--seconds", type=float, default=30.0)
+    p.add_argument("--viewers", type=int, default=10)
+    p.set_defaults(handler=_bench_latency)
+
+
+def _bench_loop(args: argparse.Namespace) -> int:
+    import json
+
+    from .bench import serve_loop
+
+    print(json.dumps(serve_loop(args.seconds, args.viewers, args.baseline_seconds), indent=2))
+    return 0
+
+
+def _bench_latency(args: argparse.Namespace) -> int:
+    import json
+
+    from .bench import serve_latency
+
+    print(json.dumps(serve_latency(args.seconds, args.viewers), indent=2))
+    return 0

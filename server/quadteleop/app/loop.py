@@ -384,6 +384,10 @@ class LoopHandle:
         self._subs.append(fn)
 
     @property
+    def pid(self) -> int | None:
+        return self._proc.pid if self._proc is not None else None
+
+    @property
     def alive(self) -> bool:
         return self._proc is not None and self._proc.is_alive()
 

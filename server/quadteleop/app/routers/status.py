@@ -20,6 +20,7 @@ class Status(BaseModel):
     loop: dict[str, Any]
     loop_alive: bool
     loop_restarts: int
+    loop_pid: int | None = None
     filter: dict[str, Any]
     driver: str | None
     clients: list[dict[str, Any]]
@@ -41,6 +42,7 @@ def status(ctx: Annotated[AppContext, Depends(get_ctx)]) -> Status:
         loop=st.get("loop") or {},
         loop_alive=ctx.loop.alive,
         loop_restarts=ctx.loop.restarts,
+        loop_pid=ctx.loop.pid,
         filter=st.get("filter") or {},
         driver=hub["driver"],
         clients=hub["clients"],
@@ -60,3 +62,10 @@ def scene(ctx: Annotated[AppContext, Depends(get_ctx)]) -> dict[str, Any]:
         raise HTTPException(status_code=404, detail="the viser scene is off (--no-viser)")
     return {"base_position": [float(x) for x in ctx.scene.base_position()],
             "stats": ctx.scene.stats, "port": ctx.settings.viser_port}
+
+
+@router.post("/status/reset-stats")
+def reset_stats(ctx: Annotated[AppContext, Depends(get_ctx)]) -> dict[str, str]:
+    """Start the loop's timing statistics afresh (benchmarks measure a window this way)."""
+    ctx.loop.control("reset_stats")
+    return {"ok": "statistics reset at the next tick"}
