@@ -224,6 +224,7 @@ class JobManager:
             proc = self._mp.Process(target=job_main, args=(spec, q, cancel), daemon=True,
                                     name="quadteleop-train")
             proc.start()
+            job["pid"] = proc.pid
             self._jobs[jid], self._last = job, jid
             self._run = {"id": jid, "proc": proc, "cancel": cancel, "queue": q, "tmp": tmp}
         threading.Thread(target=self._watch, args=(self._run,), daemon=True,

@@ -307,6 +307,21 @@ class TakeStore:
     def command_csv(self, take_id: str) -> Path:
         return self._folder(take_id) / COMMANDS
 
+    def rows_csv(self, take_id: str) -> Path:
+        """Every recorded column (``rows.csv``, header = ``meta["fields"]``)."""
+        return self._folder(take_id) / ROWS
+
+    def events(self, take_id: str) -> list[dict]:
+        """The take's safety and control events, oldest first."""
+        p = self._folder(take_id) / EVENTS
+        out = []
+        for ln in (p.read_text(encoding="utf-8").splitlines() if p.is_file() else []):
+            try:
+                out.append(json.loads(ln))
+            except ValueError:
+                break  # a line cut off by a crash
+        return out
+
     def update(self, take_id: str, label: str | None = None, role: str | None = None) -> dict:
         """Rename (label) or change the role of a take; returns its metadata."""
         folder = self._folder(take_id)
