@@ -25,6 +25,7 @@ Example::
     >>> scene.start()
     >>> scene.push({"t": 0.0, "base_pos": [0, 0, 0.26], "base_quat": [0, 0, 0, 1],
     ...             "joints": [0.0] * 12, "filtered": {"v": 0.0, "r": 0.0}})
+    >>> time.sleep(0.1)            # the scene thread poses it within one period
     >>> scene.base_position()
     (0.0, 0.0, 0.26)
     >>> scene.stop()
