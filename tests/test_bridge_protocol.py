@@ -41,7 +41,8 @@ def state(seq: int = 9, session: int = 1234, t_us: int = 2_000_000) -> StatePack
         session=session, seq=seq, t_us=t_us, echo_seq=5, echo_t_us=1_000_000, hold_us=2500,
         robot_t_us=123456, status=ST_TRUTH | ST_WATCHDOG, cmd_rx=100, cmd_gaps=3, reset_gen=3,
         contacts=0b1010, joint_pos=tuple(0.5 - 0.1 * i for i in range(12)),
-        joint_vel=tuple(float(i) for i in range(12)), joint_torque=tuple(-1.0 * i for i in range(12)),
+        joint_vel=tuple(float(i) for i in range(12)),
+        joint_torque=tuple(-1.0 * i for i in range(12)),
         quat=(0.0, 0.0, 0.0, 1.0), gyro=(0.1, -0.2, 0.3), accel=(0.0, 0.0, 9.81),
         truth_pos=(1.0, 2.0, 0.25), truth_lin_vel=(0.3, 0.0, 0.0))
 
@@ -174,7 +175,8 @@ def test_receiver_duplicates_out_of_order_and_kinds():
     assert rx.feed(b"garbage!" * 4, ("127.0.0.1", 9), 10_600) is None
     assert rx.dropped["duplicate"] == 2 and rx.dropped["out_of_order"] == 1
     assert rx.dropped["kind"] == 1 and rx.dropped["bad_magic"] == 1
-    assert rx.accepted == 2 and rx.rx == 7 and rx.gaps == 1
+    assert rx.accepted == 2 and rx.rx == 7
+    assert rx.gaps == 0 and rx.loss() == 0.0  # 11 came, only out of order
     assert set(DROP_KINDS) >= {"crc", "truncated", "late", "duplicate", "out_of_order",
                                "bad_magic", "version"}
 
@@ -221,6 +223,15 @@ def test_receiver_loss_and_jitter():
     assert 0.06 < rx.loss() < 0.14
     # uniform 0..4 ms transit: mean |D| = 4/3 ms
     assert 0.9 < rx.jitter_us / 1000 < 1.8
+
+
+def test_reordering_is_not_loss():
+    rx = Receiver((KIND_STATE,))
+    order = [0, 2, 1, 3, 5, 4, 6, 8, 9]  # 7 never comes
+    for i, seq in enumerate(order):
+        feed(rx, state(seq=seq, t_us=5000 * i), 5000 * i + 1000)
+    assert rx.dropped["out_of_order"] == 2 and rx.accepted == 7
+    assert rx.gaps == 1 and rx.loss() == pytest.approx(1 / 10)
 
 
 def test_impairment_loss_delay_and_order():

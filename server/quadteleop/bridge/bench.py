@@ -84,7 +84,8 @@ class FakeRobotProcess:
 
 @dataclass
 class DriveLog:
-    """Per tick: robot time (s), base x, y (m), yaw (rad), link ok, backend call time (s)."""
+    """Per tick: robot time (s), base x, y (m), yaw (rad), link ok, backend call time (s),
+    the newest robot state's seq (-1 for the simulator), and the ticks that ran late."""
 
     t: list[float] = field(default_factory=list)
     x: list[float] = field(default_factory=list)
@@ -92,6 +93,7 @@ class DriveLog:
     yaw: list[float] = field(default_factory=list)
     ok: list[bool] = field(default_factory=list)
     cost: list[float] = field(default_factory=list)
+    robot_seq: list[int] = field(default_factory=list)
     late_ticks: int = 0
     fell: bool = False
 
@@ -125,6 +127,7 @@ def drive(backend, command: Callable[[float], tuple[float, float]], seconds: flo
         log.y.append(float(state.base_pos[1]))
         log.yaw.append(float(state.base_rpy[2]))
         log.ok.append(bool(status["ok"]))
+        log.robot_seq.append(getattr(getattr(backend, "newest", None), "seq", -1))
         log.fell = log.fell or state.fell
         if realtime:
             wait = t0 + (k + 1) * dt - time.perf_counter()
@@ -146,6 +149,14 @@ def forward_speed(log: DriveLog, walk_from: int) -> float:
     h = log.yaw[a]
     dx, dy = log.x[b] - log.x[a], log.y[b] - log.y[a]
     return float((np.cos(h) * dx + np.sin(h) * dy) / (log.t[b] - log.t[a]))
+
+
+def kept_real_time(log: DriveLog, walk_from: int = 0, share: float = 0.98) -> bool:
+    """Whether a bridged run kept real time: the driver was late on at most 2 % of its
+    ticks, and the robot sent (at least) ``share`` of a state per driver tick."""
+    n = len(log.t) - walk_from
+    robot_ticks = log.robot_seq[-1] - log.robot_seq[walk_from]
+    return log.late_ticks <= 0.02 * n and robot_ticks >= share * (n - 1)
 
 
 def stand_then_walk(v: float, r: float = 0.0, stand_s: float = 1.0):

@@ -48,8 +48,13 @@ from quadteleop.bridge.protocol import (
 from quadteleop.bridge.udp import quat_rotate
 
 WATCHDOG_S = 0.1  # s without a valid command before the hold
-HOLD_KP, HOLD_KD = 40.0, 2.0  # standing hold: softer and more damped than walking
-KP_MAX, KD_MAX = 150.0, 5.0  # the gains a command may ask for are clamped to these
+#: Standing hold: a softer kp at the same kd, so relatively more damped than walking (60, 1).
+#: A higher kd is not damping in this simulator: the PD torque is recomputed every 1/600 s
+#: physics step, and kd >= 1.5 N m s/rad makes the light five-bar links chatter, which
+#: creeps the standing robot forward at 0.42 m/s (measured with kp 40-100 after a trot).
+HOLD_KP, HOLD_KD = 40.0, 1.0
+#: the gains a command may ask for are clamped to these (the simulator's stable range)
+KP_MAX, KD_MAX = 100.0, 1.2
 MAX_READS = 512  # datagrams read per wake-up at most (the tick is never starved)
 GRAVITY = np.array([0.0, 0.0, 9.81])
 

@@ -9,14 +9,15 @@ each refusal under one name of ``DROP_KINDS``:
 3. ``session``: a sender session other than the current one while the current one is alive
    (a valid packet within ``session_timeout_s``), or one that was current before (a replay);
    a new session is taken once the old one has been silent that long (a restarted peer);
-4. ``duplicate``: a seq already accepted (the last 64 are remembered);
+4. ``duplicate``: a seq already seen (the last 512 are remembered);
    ``out_of_order``: older than the newest accepted seq (only the newest state counts);
 5. ``late``: its one-way transit (our receive time minus its ``t_us``) exceeds the smallest
    transit of the last 2 s by more than ``late_s``; the clocks need no sync because only
    differences count. Ten late packets in a row restart the baseline (a clock step).
 
-Statistics: RFC 3550 interarrival jitter of the accepted packets (s), and loss as the share
-of seqs missing from the accepted range of the last ``window`` packets.
+Statistics: RFC 3550 interarrival jitter of the accepted packets (µs), ``gaps`` (seqs never
+received so far) and loss: the share of the last ``window`` seqs never received (packets
+that came out of order were delivered, so they do not count as lost).
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
 _TS = struct.Struct("qq")
 _ANC = socket.CMSG_SPACE(_TS.size)
 RECV_BUFSIZE = MAX_SIZE + 64
+#: seqs remembered behind the newest (duplicates, and the loss window)
+SEEN = 512
+_SEEN_MASK = (1 << SEEN) - 1
 
 
 def now_us() -> int:
@@ -97,8 +101,9 @@ class Receiver:
         self.newest_seq = -1
         self.last_valid_us: int | None = None  # our receive time of the newest accepted
         self.jitter_us = 0.0
-        self._recent = 0  # bit i: newest_seq - i accepted
-        self._window: deque[int] = deque(maxlen=window)
+        self.window = min(window, SEEN)
+        self._seen = 0  # bit i: seq newest_seq - i arrived (accepted or out of order)
+        self._first_seq = 0
         self._retired: deque[int] = deque(maxlen=16)  # sessions never to be taken back
         self._reset_transit()
 
@@ -113,8 +118,7 @@ class Receiver:
             self._retired.append(self.session)
         self.session = session
         self.newest_seq = -1
-        self._recent = 0
-        self._window.clear()
+        self._seen = 0
         self._reset_transit()
 
     def drop(self, kind: str) -> None:
@@ -146,19 +150,23 @@ class Receiver:
             self._new_session(p.session)
         d = self.newest_seq - p.seq
         if d >= 0:
-            if d < 64 and self._recent >> d & 1:
+            if d < SEEN and self._seen >> d & 1:
                 self.drop("duplicate")
             else:
                 self.drop("out_of_order")
+                if d < SEEN:  # it was not lost, only late to arrive
+                    self._seen |= 1 << d
+                    self.gaps -= 1
             return None
         if self._late(recv_us - p.t_us):
             self.drop("late")
             return None
         if self.newest_seq >= 0:
             self.gaps += -d - 1
-        self._recent = ((self._recent << -d) | 1) & ((1 << 64) - 1) if -d < 64 else 1
+        else:
+            self._first_seq = p.seq
+        self._seen = ((self._seen << -d) | 1) & _SEEN_MASK if -d < SEEN else 1
         self.newest_seq = p.seq
-        self._window.append(p.seq)
         self.accepted += 1
         self.last_valid_us = recv_us
         return p
@@ -182,12 +190,15 @@ class Receiver:
         return False
 
     def loss(self) -> float:
-        """Share of seqs missing from the accepted range of the last ``window`` packets."""
-        w = self._window
-        if len(w) < 2:
+        """Share of the last ``window`` seqs (up to the newest) never received: neither
+        accepted nor arrived out of order (those were delivered, only too late to use)."""
+        if self.newest_seq < 0:
             return 0.0
-        span = w[-1] - w[0] + 1
-        return max(0.0, 1.0 - len(w) / span)
+        span = min(self.window, self.newest_seq - self._first_seq + 1)
+        if span < 2:
+            return 0.0
+        got = (self._seen & ((1 << span) - 1)).bit_count()
+        return max(0.0, 1.0 - got / span)
 
     def age_us(self, now: int) -> int | None:
         """µs since the newest accepted packet (None: never)."""

@@ -1,0 +1,281 @@
+"""The bridge end to end: a fake robot in its own process, real UDP on loopback.
+
+The driver here is the loop's per-tick sequence (``bridge.bench.drive``: gait controller →
+``send_joint_targets``/``send_velocity`` → ``step`` → ``link_status``) at 200 Hz.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+from quadteleop.bridge.bench import (
+    FakeRobotProcess,
+    drive,
+    forward_speed,
+    kept_real_time,
+    stand_then_walk,
+)
+from quadteleop.bridge.protocol import (
+    CMD_STAND,
+    KIND_STATE,
+    ST_STANDING,
+    ST_WATCHDOG,
+    JointCommand,
+    PacketError,
+    decode,
+    encode,
+)
+from quadteleop.bridge.udp import UdpBackend, standing_targets
+
+pytestmark = pytest.mark.e2e
+
+STAND_S, WALK_S = 1.0, 4.0
+WALK_FROM = round(STAND_S / 0.005)
+
+
+@pytest.fixture(scope="module")
+def sim_speed() -> float:
+    """Forward speed (m/s) of v̂ = 0.5 on the embedded simulator, same driver and window."""
+    from quadteleop.gait.controller import GaitController
+    from quadteleop.sim.backend import PybulletBackend
+
+    with PybulletBackend() as sim:
+        sim.reset()
+        log = drive(sim, stand_then_walk(0.5), STAND_S + WALK_S, GaitController("learned"),
+                    realtime=False)
+    return forward_speed(log, WALK_FROM)
+
+
+def connect(fr: FakeRobotProcess, mode: str = "joint", timeout_s: float = 3.0) -> UdpBackend:
+    """A backend to the fake robot, its link up (the robot answering, its watchdog off)."""
+    b = UdpBackend("127.0.0.1", fr.port, mode=mode)
+    b.reset()
+    deadline = time.monotonic() + timeout_s
+    q = standing_targets()
+    while time.monotonic() < deadline:
+        b.send_joint_targets(q)
+        if mode == "velocity":
+            b.send_velocity(0.0, 0.0)
+        b.step()
+        if b.link_status()["ok"]:
+            return b
+        time.sleep(0.005)
+    b.close()
+    raise AssertionError(f"link never came up: {b.link_status()}")
+
+
+def walk(fr: FakeRobotProcess, mode: str = "joint"):
+    from quadteleop.gait.controller import GaitController
+
+    b = connect(fr, mode)
+    try:
+        b.reset()
+        log = drive(b, stand_then_walk(0.5), STAND_S + WALK_S, GaitController("learned"))
+        return log, b.link_status()
+    finally:
+        b.close()
+
+
+def test_round_trip_joint_mode_matches_the_simulator(sim_speed):
+    """Within 10 % of the simulator's speed, on a run that kept real time. The machine is
+    shared: a run where the robot or the driver fell behind real time (a slower gait in wall
+    time) is repeated, up to three runs; if none kept real time, 25 % is the bound."""
+    speeds = []
+    for _ in range(3):
+        with FakeRobotProcess("--mode", "joint") as fr:
+            log, status = walk(fr)
+            counts = fr.stop()
+        speed = forward_speed(log, WALK_FROM)
+        speeds.append(speed)
+        assert not log.fell and np.mean(log.ok[WALK_FROM:]) > 0.95
+        assert status["rtt_ms"] < 5.0 and counts["accepted"] > 0.9 * len(log.t)
+        if kept_real_time(log, WALK_FROM):
+            assert abs(speed - sim_speed) / sim_speed < 0.10, (speed, sim_speed)
+            return
+    assert max(abs(s - sim_speed) / sim_speed for s in speeds) < 0.25, (speeds, sim_speed)
+    warnings.warn(f"no bridged run kept real time (machine busy): speeds {speeds}, "
+                  f"simulator {sim_speed:.3f} m/s", stacklevel=1)
+
+
+def test_velocity_mode_walks(sim_speed):
+    with FakeRobotProcess("--mode", "velocity") as fr:
+        log, status = walk(fr, "velocity")
+        counts = fr.stop()
+    speed = forward_speed(log, WALK_FROM)
+    assert speed > 0.7 * sim_speed and not log.fell, (speed, sim_speed)
+    assert status["tx"] < 0.3 * len(log.t)  # 50 Hz commands
+    assert counts["watchdog"] is False or status["ok"]
+
+
+def test_a_bad_link_still_walks_and_shows_in_the_statistics(sim_speed):
+    with FakeRobotProcess("--loss", "0.05", "--delay", "20", "--jitter", "5",
+                          "--seed", "3") as fr:
+        log, status = walk(fr)
+        assert fr.proc.poll() is None
+        counts = fr.stop()
+    speed = forward_speed(log, WALK_FROM)
+    assert speed > 0.7 * sim_speed and not log.fell, (speed, sim_speed)
+    assert np.mean(log.ok[WALK_FROM:]) > 0.98
+    assert 0.02 < status["loss"] < 0.10
+    assert 0.03 < counts["lost_in"] / counts["rx"] < 0.08
+    assert 35.0 < status["rtt_ms"] < 55.0 and status["rtt_p99_ms"] < 100.0
+    assert status["jitter_ms"] > 0.5
+    assert status["dropped"]["out_of_order"] > 0  # jitter reorders packets
+
+
+def test_fake_robot_killed_then_restarted():
+    from quadteleop.gait.controller import GaitController
+
+    fr = FakeRobotProcess().start()
+    port = fr.port
+    b = connect(fr)
+    ctl = GaitController("learned")
+    try:
+        drive(b, stand_then_walk(0.5, stand_s=0.2), 1.0, ctl)
+        assert b.link_status()["ok"]
+        fr.kill()
+        t_kill = time.perf_counter()
+        t_lost = None
+        while time.perf_counter() - t_kill < 1.0 and t_lost is None:
+            b.send_joint_targets(ctl.step(0.5, 0.0))
+            b.step()
+            if not b.link_status()["ok"]:
+                t_lost = time.perf_counter()
+            time.sleep(0.005)
+        assert t_lost is not None and t_lost - t_kill < 0.150, "lost link within 150 ms"
+        # a fresh listener on the robot's port: whatever the loop passes, no motion goes out
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as ear:
+            ear.bind(("127.0.0.1", port))
+            ear.settimeout(0.05)
+            drive(b, lambda t: (0.5, 0.0), 0.3, ctl)
+            got = []
+            try:
+                while True:
+                    got.append(decode(ear.recv(2048)))
+            except TimeoutError:
+                pass
+        assert len(got) > 40
+        assert all(isinstance(p, JointCommand) and p.flags & CMD_STAND for p in got)
+        assert all(np.allclose(p.q, standing_targets(), atol=1e-6) for p in got)
+        # restarted on the same port: the link comes back (the loop's gate then waits for
+        # a fresh deadman press before any motion)
+        with FakeRobotProcess(port=port) as fr2:
+            log = drive(b, lambda t: (0.5, 0.0), 2.0, ctl)
+            assert log.ok[-1] and b.link_status()["ok"]
+            assert b.link_status()["rx"] > 0
+            fr2.stop()
+    finally:
+        b.close()
+        fr.kill()
+
+
+DRIVER = textwrap.dedent("""
+    import sys, time
+    from quadteleop.bridge.bench import drive
+    from quadteleop.bridge.udp import UdpBackend
+    from quadteleop.gait.controller import GaitController
+    b = UdpBackend("127.0.0.1", int(sys.argv[1]))
+    print(b.local_address[1], flush=True)
+    b.reset()
+    drive(b, lambda t: (0.5, 0.0), 60.0, GaitController("learned"))
+""")
+
+
+def test_server_killed_the_robot_holds_standing_on_its_own():
+    with FakeRobotProcess() as fr:
+        drv = subprocess.Popen([sys.executable, "-c", DRIVER, str(fr.port)],
+                               stdout=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            driver_port = int(drv.stdout.readline())
+            time.sleep(3.0)  # standing up, then trotting
+            os.kill(drv.pid, signal.SIGKILL)
+            drv.wait(5)
+            # the robot keeps answering the dead driver's address: listen there
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as ear:
+                ear.bind(("127.0.0.1", driver_port))
+                ear.settimeout(0.05)
+                got, t_end = [], time.monotonic() + 1.5
+                while time.monotonic() < t_end:
+                    try:
+                        p = decode(ear.recv(2048))
+                    except (TimeoutError, PacketError):
+                        continue
+                    if p.kind == KIND_STATE:
+                        got.append(p)
+        finally:
+            if drv.poll() is None:
+                drv.kill()
+        counts = fr.stop()
+    assert len(got) > 200
+    assert len({p.echo_seq for p in got}) == 1, "no command after the kill"
+    # hold_us: time since that last command reached the robot
+    for p in got:
+        held = bool(p.status & ST_WATCHDOG)
+        assert held == (p.hold_us >= 95_000), (p.hold_us, p.status)
+        if p.hold_us >= 100_000:
+            assert p.status & ST_STANDING
+    first = next(p for p in got if p.status & ST_WATCHDOG)
+    assert first.hold_us <= 100_000 or first is got[0]
+    last = got[-1]
+    assert last.truth_pos[2] > 0.15, "standing, not fallen"
+    assert np.linalg.norm(last.truth_lin_vel[:2]) < 0.05, "stopped"
+    assert counts["watchdog_engaged"] == 1  # once: after the kill (it starts held)
+
+
+def test_fuzzing_the_fake_robot():
+    """100 000 random, truncated, replayed and bit-flipped datagrams to the robot's port:
+    all dropped and counted; it keeps running and answers a real driver afterwards."""
+    rng = random.Random(16)
+    with FakeRobotProcess() as fr:
+        addr = ("127.0.0.1", fr.port)
+        q = tuple(standing_targets().tolist())
+        valid = []
+        n = 100_000
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for k in range(64):  # a real session first: the replays are of its packets
+                valid.append(encode(JointCommand(77, k, time.time_ns() // 1000, q, 60.0, 1.0)))
+                s.sendto(valid[-1], addr)
+                time.sleep(0.001)
+            t0 = time.perf_counter()
+            for i in range(n):
+                kind = i % 4
+                if kind == 0:
+                    data = rng.randbytes(rng.randrange(0, 200))
+                elif kind == 1:
+                    data = rng.choice(valid)[: rng.randrange(0, 88)]
+                elif kind == 2:
+                    data = rng.choice(valid)
+                else:
+                    b = bytearray(rng.choice(valid))
+                    for _ in range(rng.randrange(1, 4)):
+                        bit = rng.randrange(8 * len(b))
+                        b[bit // 8] ^= 1 << (bit % 8)
+                    data = bytes(b)
+                s.sendto(data, addr)
+                if i % 100 == 99:
+                    time.sleep(0.002)  # within what the robot reads between its ticks
+            elapsed = time.perf_counter() - t0
+        time.sleep(0.3)
+        assert fr.proc.poll() is None, "the fake robot survived"
+        b = connect(fr)  # a new session once the fuzzer's went silent
+        b.close()
+        counts = fr.stop()
+    assert fr.proc.returncode == 0
+    assert elapsed < 60
+    d = counts["dropped"]
+    fuzz_rx = counts["rx"] - counts["accepted"]
+    assert counts["accepted"] >= 64 + 1
+    assert fuzz_rx >= 0.99 * n and sum(d.values()) == fuzz_rx
+    assert d["crc"] > 0 and d["truncated"] > 0 and d["bad_magic"] > 0
+    assert d["duplicate"] + d["out_of_order"] + d["late"] > 0
