@@ -6,6 +6,7 @@ The driver here is the loop's per-tick sequence (``bridge.bench.drive``: gait co
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import signal
@@ -279,3 +280,115 @@ def test_fuzzing_the_fake_robot():
     assert fuzz_rx >= 0.99 * n and sum(d.values()) == fuzz_rx
     assert d["crc"] > 0 and d["truncated"] > 0 and d["bad_magic"] > 0
     assert d["duplicate"] + d["out_of_order"] + d["late"] > 0
+
+
+def _speed_from_states(states: list[dict]) -> float:
+    """Forward speed (m/s) over the last 60 % of a list of state messages (robot time)."""
+    a, b = states[len(states) - round(0.6 * len(states))], states[-1]
+    h = a["robot"]["yaw"]
+    dx, dy = b["robot"]["x"] - a["robot"]["x"], b["robot"]["y"] - a["robot"]["y"]
+    return (np.cos(h) * dx + np.sin(h) * dy) / (b["t"] - a["t"])
+
+
+async def _walk_through(srv, d, seconds: float = 5.0) -> float:
+    """Take control, stand, then v̂ = 0.5 with the deadman held; the forward speed (m/s)."""
+    await d.take()
+    await d.reset_robot()
+    await d.stream(0.0, 0.0, False, 0.5)
+    n = len(d.states)
+    await d.stream(0.5, 0.0, True, seconds)
+    return _speed_from_states([s for _, s in d.states[n:]])
+
+
+def test_through_the_server_walk_kill_restart_rearm(tmp_path):
+    """``quadteleop serve --backend udp://…`` driven by a WebSocket client: v̂ = 0.5 walks
+    within 10 % of the same drive on ``--backend sim``, the link statistics are in the state
+    and /api/status, a killed robot is reported within 150 ms with no motion sent, and a
+    restarted one does not move until the deadman is released and pressed again."""
+    import asyncio
+
+    import httpx
+
+    from live import LiveServer
+    from wsclient import Driver
+
+    with LiveServer(tmp_path / "sim", viser=False) as srv:
+        async def on_sim():
+            async with Driver(srv.ws_url) as d:
+                speed = await _walk_through(srv, d)
+                await d.control("release")
+                return speed
+        sim_speed = asyncio.run(on_sim())
+
+    fr = FakeRobotProcess().start()
+    port = fr.port
+
+    def link(s: dict) -> dict:
+        return s["safety"].get("link") or {}
+
+    try:
+        with LiveServer(tmp_path / "udp", "--backend", f"udp://127.0.0.1:{port}",
+                        viser=False) as srv:
+            async def go():
+                async with Driver(srv.ws_url) as d:
+                    await d.wait_for(lambda s: link(s).get("ok"), 5)
+                    speed = await _walk_through(srv, d)
+                    print(f"through the server: {speed:.3f} m/s, simulator {sim_speed:.3f}")
+                    assert abs(speed - sim_speed) / sim_speed < 0.10, (speed, sim_speed)
+                    st = httpx.get(srv.url + "/api/status", headers=srv.headers()).json()
+                    assert st["link"]["ok"] and st["link"]["rtt_ms"] < 5.0
+                    assert {"loss", "rtt_p99_ms", "jitter_ms", "dropped"} <= set(st["link"])
+                    # the robot dies mid-walk
+                    n = len(d.states)
+                    fr.kill()
+                    t_kill = time.monotonic()
+                    walking = asyncio.create_task(d.stream(0.5, 0.0, True, 1.0))
+                    lost = await d.wait_for(lambda s: not link(s).get("ok", True), 2, n)
+                    t_lost = next(t for t, s in d.states[n:] if s is lost)
+                    assert t_lost - t_kill < 0.150, f"lost link after {t_lost - t_kill:.3f} s"
+                    assert lost["raw"] == {"v": 0.0, "r": 0.0} and "link" in lost["safety"]["reason"]
+                    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as ear:
+                        ear.bind(("127.0.0.1", port))
+                        ear.setblocking(False)
+                        await asyncio.sleep(0.3)
+                        got = []
+                        while True:
+                            try:
+                                got.append(decode(ear.recv(2048)))
+                            except BlockingIOError:
+                                break
+                    await walking
+                    assert len(got) > 30 and all(p.flags & CMD_STAND for p in got)
+                    # restarted, the operator still holding the deadman: no motion
+                    with FakeRobotProcess(port=port) as fr2:
+                        holding = asyncio.create_task(d.stream(0.5, 0.0, True, 3.0))
+                        n = len(d.states)
+                        back = await d.wait_for(lambda s: link(s).get("ok"), 5, n)
+                        await holding
+                        after = [s for _, s in d.states[n:]]
+                        i = after.index(back)
+                        assert all(s["raw"] == {"v": 0.0, "r": 0.0} for s in after[i:])
+                        assert "deadman" in after[-1]["safety"]["reason"]
+                        x = [s["robot"]["x"] for s in after[i + 25:]]
+                        assert max(x) - min(x) < 0.05, "stood still"
+                        # release, press: it walks again
+                        await d.stream(0.0, 0.0, False, 0.3)
+                        n = len(d.states)
+                        await d.stream(0.5, 0.0, True, 2.5)
+                        assert d.state["robot"]["x"] - d.states[n][1]["robot"]["x"] > 0.1
+                        await d.control("release")
+                        fr2.stop()
+            asyncio.run(go())
+    finally:
+        fr.kill()
+
+
+@pytest.mark.benchmark
+def test_bench_bridge_prints_its_figures(capsys):
+    from quadteleop.bridge.cli import main
+
+    assert main(["bench", "bridge", "--seconds", "2"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert 0 < out["rtt_ms"]["p50"] <= out["rtt_ms"]["p99"] < 50
+    assert 0 < out["bridge_share_of_tick"] < 1 and 0 < out["sim_share_of_tick"] < 1
+    assert out["link"]["dropped"]["crc"] == 0
