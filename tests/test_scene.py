@@ -63,8 +63,10 @@ def test_serves_client_and_base_follows_pushed_states(scene):
         assert _wait_for(lambda x=x: abs(scene.base_position()[0] - x) < 1e-9), (
             f"base at {scene.base_position()}, pushed x={x}")
     assert scene.base_position()[1] == pytest.approx(0.01)
+    # the base handle is set before the update's end (trail, swing paths, cameras)
+    assert _wait_for(lambda: scene.stats["updates"] >= 5)
     st = scene.stats
-    assert st["updates"] >= 5 and st["errors"] == 0 and st["p99_ms"] is not None
+    assert st["errors"] == 0 and st["p99_ms"] is not None
 
 
 def test_bad_states_never_kill_the_scene_thread(scene):
@@ -81,13 +83,17 @@ def test_bad_states_never_kill_the_scene_thread(scene):
     ]
     for s in bad:
         scene.push(s)
-        time.sleep(0.03)
+        if s is not None:  # None is "nothing pushed yet" to the thread; it is skipped
+            # the thread took this state, and its update (under the scene's lock) is over
+            assert _wait_for(lambda s=s: scene._posed is s)
+            with scene._lock:
+                pass
     # the missing or non-finite positions kept the last good one
     assert scene.base_position()[0] == pytest.approx(0.2)
     scene.push(_state(0.35, 0.5))
     assert _wait_for(lambda: abs(scene.base_position()[0] - 0.35) < 1e-9)
     assert scene._thread.is_alive()
-    assert scene.stats["errors"] >= 1  # the non-dict states were counted, not fatal
+    assert scene.stats["errors"] == 1  # the one non-dict state was counted, not fatal
     assert np.all(np.isfinite(scene._shapes[1].batched_positions))
 
 
@@ -263,3 +269,18 @@ def test_browsers_watch_with_following_cameras_and_no_outside_requests():
         scene.stop()
     hosts = {u.split("/")[2] for u in requests if "://" in u}
     assert requests and hosts == {f"127.0.0.1:{scene.port}"}, hosts
+
+
+def test_unit_meshes_are_closed_and_face_outwards():
+    """Each primitive's faces point away from its centre (front faces render), and the
+    divergence-theorem volume is the shape's (cube 1, cylinder ≈ π, sphere ≈ 4π/3)."""
+    from quadteleop.app.scene_meshes import UNIT_MESHES
+
+    want = {"box": 1.0, "cylinder": math.pi, "sphere": 4.0 * math.pi / 3.0}
+    for kind, make in UNIT_MESHES.items():
+        v, f = make()
+        a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        normals = np.cross(b - a, c - a)
+        assert np.all(np.einsum("ij,ij->i", normals, (a + b + c) / 3.0) > 0), kind
+        volume = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0
+        assert volume == pytest.approx(want[kind], rel=0.1), kind

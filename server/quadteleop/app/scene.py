@@ -43,7 +43,6 @@ from typing import Any
 import numpy as np
 
 from quadteleop.app.scene_geometry import (
-    UNIT_MESHES,
     BaseTrail,
     FiveBarPassive,
     UrdfModel,
@@ -52,6 +51,7 @@ from quadteleop.app.scene_geometry import (
     swing_segments,
     xyzw_to_matrix,
 )
+from quadteleop.app.scene_meshes import UNIT_MESHES
 from quadteleop.gait.controller import STAND_DEADBAND, GaitController
 from quadteleop.gait.trajectory import STANCE_U
 from quadteleop.robot.params import DEFAULT_PARAMS, LEG_NAMES, Stoch2Params
@@ -232,7 +232,7 @@ class RobotScene:
             self._shapes.append(server.scene.add_batched_meshes_simple(
                 f"/robot/{group.kind}", verts, faces, batched_wxyzs=wxyz,
                 batched_positions=pos, batched_scales=group.scales.astype(np.float32),
-                batched_colors=group.colors, side="double", flat_shading=False))
+                batched_colors=group.colors, flat_shading=False))
         n_seg = SWING_SAMPLES  # per leg (SWING_SAMPLES + 1 points)
         colors = np.repeat(np.array([LEG_COLORS[leg] for leg in LEG_NAMES], dtype=np.uint8),
                            n_seg, axis=0)
