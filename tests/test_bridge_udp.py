@@ -195,7 +195,7 @@ def test_lost_link_is_reported_and_holds_the_robot(link):
     lost_after = max(oks, default=0.0)
     assert lost_after < 0.13, "no valid state for 100 ms must read as a lost link"
     st = backend.link_status()
-    assert not st["ok"] and "link lost" in st["reason"]
+    assert not st["ok"] and "no valid state" in st["reason"]
     # what went out after the loss: "stand" with standing targets, whatever the loop passed
     backend.send_joint_targets(walk)
     backend.step()
@@ -278,3 +278,24 @@ def test_fuzzing_the_backends_socket(link):
 @pytest.mark.slow
 def test_fuzzing_the_backends_socket_100k(link):
     fuzz_backend(*link, 100_000)
+
+
+def test_cli_registers_its_commands():
+    import argparse
+
+    from quadteleop.bridge.cli import main, parse_listen, register, register_bench
+
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest="command")
+    register(sub)
+    register_bench(sub.add_parser("bench").add_subparsers(dest="bench"))
+    a = parser.parse_args(["fake-robot", "--listen", "127.0.0.1:0", "--loss", "0.05",
+                           "--delay", "20", "--jitter", "5", "--mode", "velocity"])
+    assert (a.loss, a.delay, a.jitter, a.mode) == (0.05, 20.0, 5.0, "velocity")
+    b = parser.parse_args(["bench", "bridge", "--seconds", "3"])
+    assert b.seconds == 3.0 and callable(b.handler)
+    assert parse_listen("127.0.0.1:9870") == ("127.0.0.1", 9870)
+    for bad in ("9870", "host:", ":80", "h:99999", "h:x"):
+        with pytest.raises(ValueError):
+            parse_listen(bad)
+    assert main(["fake-robot", "--listen", "127.0.0.1:0", "--loss", "1.5"]) == 2

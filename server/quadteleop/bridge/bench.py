@@ -220,5 +220,7 @@ def run_bridge_bench(seconds: float = 10.0, mode: str = "joint", loss: float = 0
         "link": {k: status[k] for k in ("loss", "jitter_ms", "rx", "tx", "dropped")},
         "late_ticks": {"bridge": blog.late_ticks, "sim": slog.late_ticks},
         "robot": robot,
+        "loadavg_1min": os.getloadavg()[0],
+        "cpus": os.cpu_count(),
     }
     return out

@@ -75,7 +75,10 @@ class FakeRobot:
                                    None if seed is None else seed + 1)
         self.rx = Receiver((KIND_JOINT,) if mode == "joint" else (KIND_VELOCITY,),
                            session_timeout_s=WATCHDOG_S)
-        self.sock = open_socket(listen)
+        try:
+            self.sock = open_socket(listen)
+        except OSError as exc:
+            raise ValueError(f"cannot listen on {listen[0]}:{listen[1]}: {exc}") from None
         self.address: tuple[str, int] = self.sock.getsockname()
         self.sim = PybulletBackend()
         self.dt = CONTROL_DT

@@ -284,7 +284,7 @@ class UdpBackend:
         if age is None:
             ok, reason = False, "no state from the robot yet"
         elif age > self.lost_after_us:
-            ok, reason = False, f"link lost: no valid state for {age / 1000:.0f} ms"
+            ok, reason = False, f"no valid state from the robot for {age / 1000:.0f} ms"
         elif p is not None and p.status & ST_WATCHDOG:
             ok, reason = False, "the robot's watchdog holds it: commands do not arrive"
         else:
