@@ -71,6 +71,20 @@ def register_bench(bench: argparse._SubParsersAction) -> None:
     p.add_argument("--seconds", type=float, default=30.0)
     p.add_argument("--viewers", type=int, default=10)
     p.set_defaults(handler=_bench_latency)
+    p = bench.add_parser("scene-update", help="cost of one viser scene update (ms), with B "
+                         "headless browsers watching")
+    p.add_argument("--n", type=int, default=300, help="updates to time")
+    p.add_argument("--browsers", type=int, default=0)
+    p.set_defaults(handler=_bench_scene)
+
+
+def _bench_scene(args: argparse.Namespace) -> int:
+    import json
+
+    from .scene import scene_update_cost
+
+    print(json.dumps(scene_update_cost(args.n, browsers=args.browsers), indent=2))
+    return 0
 
 
 def _bench_loop(args: argparse.Namespace) -> int:

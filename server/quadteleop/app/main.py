@@ -55,16 +55,16 @@ def create_app(settings: Settings) -> FastAPI:
             version, path = teach.initial_model(settings)
         ctx.loop = LoopHandle(settings, model_version=version, model_path=path)
         await asyncio.to_thread(ctx.loop.start)
-        info = {"version": __version__, "backend": settings.backend,
-                "viser_port": settings.viser_port if scene_mod is not None else None}
-        ctx.hub = Hub(ctx.loop, settings, asyncio.get_running_loop(), server_info=info)
-        ctx.loop.subscribe(ctx.hub.on_batch)
         if scene_mod is not None:
             ctx.scene = scene_mod.RobotScene(host=settings.host, port=settings.viser_port,
                                              gait=settings.gait, rate_hz=settings.scene_hz)
             await asyncio.to_thread(ctx.scene.start)
             scene = ctx.scene
             ctx.loop.subscribe(lambda batch: scene.push(batch["state"]))
+        info = {"version": __version__, "backend": settings.backend,
+                "viser_port": ctx.scene.port if ctx.scene is not None else None}
+        ctx.hub = Hub(ctx.loop, settings, asyncio.get_running_loop(), server_info=info)
+        ctx.loop.subscribe(ctx.hub.on_batch)
         if teach is not None:
             await teach.startup(ctx)
         try:

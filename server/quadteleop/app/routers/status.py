@@ -48,7 +48,7 @@ def status(ctx: Annotated[AppContext, Depends(get_ctx)]) -> Status:
         clients=hub["clients"],
         safety=safety,
         robot=st.get("robot") or {},
-        viser_port=ctx.settings.viser_port if ctx.scene is not None else None,
+        viser_port=ctx.scene.port if ctx.scene is not None else None,
         link=safety.get("link"),
         model_error=ctx.loop.last_model_error,
     )
@@ -61,7 +61,7 @@ def scene(ctx: Annotated[AppContext, Depends(get_ctx)]) -> dict[str, Any]:
     if ctx.scene is None:
         raise HTTPException(status_code=404, detail="the viser scene is off (--no-viser)")
     return {"base_position": [float(x) for x in ctx.scene.base_position()],
-            "stats": ctx.scene.stats, "port": ctx.settings.viser_port}
+            "stats": ctx.scene.stats, "port": ctx.scene.port}
 
 
 @router.post("/status/reset-stats")
