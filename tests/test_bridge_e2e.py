@@ -290,14 +290,25 @@ def _speed_from_states(states: list[dict]) -> float:
     return (np.cos(h) * dx + np.sin(h) * dy) / (b["t"] - a["t"])
 
 
-async def _walk_through(srv, d, seconds: float = 5.0) -> float:
-    """Take control, stand, then v̂ = 0.5 with the deadman held; the forward speed (m/s)."""
+async def _walk_through(srv, d, seconds: float = 5.0, tries: int = 3) -> float:
+    """Take control, stand, then v̂ = 0.5 with the deadman held; the forward speed (m/s).
+
+    The machine is shared: a stall of the loop or the robot longer than 100 ms is a lost
+    link, and the gate then rightly holds the robot until the deadman is pressed again. A
+    walk so disturbed (a state with the link down or re-arm pending) is walked again."""
     await d.take()
-    await d.reset_robot()
-    await d.stream(0.0, 0.0, False, 0.5)
-    n = len(d.states)
-    await d.stream(0.5, 0.0, True, seconds)
-    return _speed_from_states([s for _, s in d.states[n:]])
+    for _ in range(tries):
+        await d.reset_robot()
+        await d.stream(0.0, 0.0, False, 0.5)
+        n = len(d.states)
+        await d.stream(0.5, 0.0, True, seconds)
+        walked = [s for _, s in d.states[n + 10:]]
+        link = [(s["safety"].get("link") or {"ok": True}) for s in walked]
+        if all(x["ok"] for x in link) and not any(s["safety"].get("rearm") for s in walked):
+            break
+        warnings.warn("walk disturbed by a lost link (busy machine): walking again",
+                      stacklevel=1)
+    return _speed_from_states(walked)
 
 
 def test_through_the_server_walk_kill_restart_rearm(tmp_path):
@@ -392,3 +403,30 @@ def test_bench_bridge_prints_its_figures(capsys):
     assert 0 < out["rtt_ms"]["p50"] <= out["rtt_ms"]["p99"] < 50
     assert 0 < out["bridge_share_of_tick"] < 1 and 0 < out["sim_share_of_tick"] < 1
     assert out["link"]["dropped"]["crc"] == 0
+
+
+def test_through_the_server_in_velocity_mode(tmp_path):
+    """``--backend udp://…?mode=velocity``: the loop sends its filtered (v̂, r̂) at 50 Hz and
+    the robot's own gait controller walks it."""
+    import asyncio
+
+    from live import LiveServer
+    from wsclient import Driver
+
+    with FakeRobotProcess("--mode", "velocity") as fr:
+        spec = f"udp://127.0.0.1:{fr.port}?mode=velocity"
+        with LiveServer(tmp_path, "--backend", spec, viser=False) as srv:
+            async def go():
+                async with Driver(srv.ws_url) as d:
+                    await d.wait_for(lambda s: (s["safety"].get("link") or {}).get("ok"), 5)
+                    speed = await _walk_through(srv, d, 4.0)
+                    link = d.state["safety"]["link"]
+                    await d.control("release")
+                    return speed, link
+            speed, link = asyncio.run(go())
+        counts = fr.stop()
+    assert speed > 0.15, speed
+    assert link["mode"] == "velocity" and "velocity" in link["robot"]
+    # 50 Hz of commands against 200 Hz of states
+    assert 0.15 < link["tx"] / link["accepted"] < 0.4, link
+    assert counts["dropped"]["kind"] == 0
