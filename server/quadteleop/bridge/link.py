@@ -22,6 +22,7 @@ that came out of order were delivered, so they do not count as lost).
 
 from __future__ import annotations
 
+import heapq
 import random
 import socket
 import struct
@@ -207,7 +208,7 @@ class Receiver:
 
 class Impairment:
     """Bad Wi-Fi on loopback: drop with probability ``loss``, delay by ``delay_s`` ± a
-    uniform ``jitter_s``. Packets are held in a time-ordered list until due (so jitter can
+    uniform ``jitter_s``. Packets are held in a heap by due time until due (so jitter can
     reorder them, as a real link does)."""
 
     def __init__(self, loss: float = 0.0, delay_s: float = 0.0, jitter_s: float = 0.0,
@@ -234,15 +235,13 @@ class Impairment:
         due = now_s + self.delay_s + (self.rng.uniform(-self.jitter_s, self.jitter_s)
                                       if self.jitter_s else 0.0)
         self._n += 1
-        self.held.append((due, self._n, item))
-        self.held.sort()
+        heapq.heappush(self.held, (due, self._n, item))
 
     def pop_due(self, now_s: float) -> list[object]:
         """The items due by ``now_s``, in due order."""
-        n = 0
-        while n < len(self.held) and self.held[n][0] <= now_s:
-            n += 1
-        out, self.held = [x[2] for x in self.held[:n]], self.held[n:]
+        out = []
+        while self.held and self.held[0][0] <= now_s:
+            out.append(heapq.heappop(self.held)[2])
         return out
 
     def next_due(self) -> float | None:

@@ -293,7 +293,8 @@ class UdpBackend:
             self._stats_us = now
             self._stats = self._statistics()
         return {"ok": ok, "reason": reason,
-                "state_age_ms": None if age is None else age / 1000.0, **self._stats}
+                "state_age_ms": None if age is None else age / 1000.0, **self._stats,
+                "robot": status_names(p.status) if p is not None else None}
 
     def _statistics(self) -> dict:
         rtt = sorted(self._rtt)
@@ -316,5 +317,4 @@ class UdpBackend:
             "tx": self.tx,
             "send_errors": self.send_errors,
             "dropped": dict(self.rx.dropped),
-            "robot": status_names(p.status) if p is not None else None,
         }
