@@ -88,7 +88,7 @@ class GuidedRecorder:
                "target": list(target), "countdown_s": COUNTDOWN_S, "pre_s": PRE_S,
                "after_s": AFTER_S}
         meta = self.takes.start(role, label, guided=guided, cue=cue, start_t=go_t - PRE_S,
-                                state=state)
+                                end_t=go_t + AFTER_S, state=state)
         self._cue = {**cue, "start": start, "target": target, "take": meta["id"]}
         self._task = asyncio.create_task(self._run(self._cue))
         return meta

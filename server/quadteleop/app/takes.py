@@ -28,6 +28,7 @@ Example::
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import threading
@@ -69,9 +70,9 @@ class _Recording:
     thread that moves it to disk every :data:`FLUSH_S`."""
 
     def __init__(self, folder: Path, meta: dict, fields: Sequence[str],
-                 start_t: float | None) -> None:
+                 start_t: float | None, end_t: float | None = None) -> None:
         self.folder, self.meta, self.fields = folder, meta, tuple(fields)
-        self.start_t = start_t
+        self.start_t, self.end_t = start_t, end_t
         self._ti = self.fields.index("t")
         self._lock = threading.Lock()
         self._rows: list[tuple] = []
@@ -89,10 +90,12 @@ class _Recording:
         self._thread.start()
 
     def append(self, rows: Sequence[tuple], events: Sequence[dict]) -> None:
-        """Called on the loop's reader thread: keep the rows (from ``start_t`` on), nothing else."""
-        if self.start_t is not None:
-            rows = [r for r in rows if r[self._ti] >= self.start_t - 1e-9]
-            events = [e for e in events if e.get("t", 0.0) >= self.start_t - 1e-9]
+        """Called on the loop's reader thread: keep the rows in [start_t, end_t), nothing else."""
+        lo = -math.inf if self.start_t is None else self.start_t - 1e-9
+        hi = math.inf if self.end_t is None else self.end_t - 1e-9
+        if lo > -math.inf or hi < math.inf:
+            rows = [r for r in rows if lo <= r[self._ti] < hi]
+            events = [e for e in events if lo <= e.get("t", 0.0) < hi]
         if not rows and not events:
             return
         with self._lock:
@@ -194,8 +197,10 @@ class TakeStore:
 
     # -- recording ---------------------------------------------------------------------------
     def start(self, role: str, label: str, guided: str | None = None, cue: dict | None = None,
-              start_t: float | None = None, state: dict | None = None) -> dict:
-        """Begin a take; rows with ``t >= start_t`` (loop time, s) are kept. Returns its meta."""
+              start_t: float | None = None, state: dict | None = None,
+              end_t: float | None = None) -> dict:
+        """Begin a take; rows with ``start_t <= t < end_t`` (loop time, s; None: no bound) are
+        kept. Returns its metadata."""
         if role not in ROLES:
             raise ValueError(f"role must be one of {ROLES}")
         if guided is not None and guided not in MANOEUVRES:
@@ -211,7 +216,7 @@ class TakeStore:
                     "cue": cue, "start_t": start_t, "fields": list(self.fields),
                     "filter": {"mode": flt.get("mode"), "model": flt.get("model")},
                     "sample_rate_hz": int(round(1 / DT_S))}
-            self._rec = _Recording(child(self.live, tid), meta, self.fields, start_t)
+            self._rec = _Recording(child(self.live, tid), meta, self.fields, start_t, end_t)
             return dict(meta)
 
     def on_batch(self, batch: dict) -> None:

@@ -1,0 +1,165 @@
+"""Benchmark ``quadteleop bench serve-train``: the loop's timing while a filter is retrained.
+
+It starts a real ``quadteleop serve`` (viser on unless ``viser=False``) on a temporary data
+directory seeded with the first ``n_pairs`` synthetic pairs (the same six files as
+``quadteleop bench filter-retrain``), drives it from a WebSocket at 100 Hz with a slowly
+varying command, and measures the loop's own statistics (``/api/status``, reset at the start
+of each window) in two windows:
+
+* ``baseline``: driving, no job (``baseline_s`` seconds);
+* ``training``: driving while ``POST /api/train`` retrains on those pairs with the library's
+  stopping rule (``max_epochs`` null) and then runs the held-out comparison and the tiny suite.
+
+Then, with the server stopped, it times :func:`~quadteleop.filter.train.train_filter` on the
+same files in this process, as ``bench filter-retrain`` does: the retrain time without the
+loop next to the job's own training time (the card's ``train_time_s``).
+
+Targets (issue 14): p99 period error <= 1 ms and no tick later than 5 ms while training.
+
+Example::
+
+    >>> out = serve_train(n_pairs=6)
+    >>> out["training"]["p99_period_error_ms"], out["retrain_s"]
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+from .live import LiveServer
+from .settings import SYNTHETIC_DIR
+
+
+def seed_pairs(pairs_dir: Path, files: list[Path]) -> list[str]:
+    """Copy pair CSVs (and side-cars) into a server's pair folder under server-style ids."""
+    pairs_dir.mkdir(parents=True, exist_ok=True)
+    ids = []
+    for k, f in enumerate(files):
+        pid = f"p-20260101-000000-{k:06x}"
+        shutil.copy(f, pairs_dir / f"{pid}.csv")
+        side = Path(str(f) + ".json")
+        if side.is_file():
+            shutil.copy(side, pairs_dir / f"{pid}.csv.json")
+        ids.append(pid)
+    return ids
+
+
+async def _drive_until(url: str, stop: asyncio.Event) -> int:
+    """Take control and send inputs at 100 Hz until ``stop``; returns the inputs sent."""
+    import websockets
+
+    async with websockets.connect(url, max_size=1 << 24) as ws:
+        await ws.recv()  # welcome
+        await ws.send(json.dumps({"type": "control", "action": "take", "force": True}))
+
+        async def drain() -> None:
+            async for _ in ws:
+                pass
+
+        reader = asyncio.create_task(drain())
+        t0, seq = time.monotonic(), 0
+        while not stop.is_set():
+            seq += 1
+            t = time.monotonic() - t0
+            await ws.send(json.dumps({
+                "type": "input", "seq": seq, "v": 0.5 + 0.3 * math.sin(2 * math.pi * t / 8.0),
+                "r": 0.3 * math.sin(2 * math.pi * t / 11.0), "deadman": True,
+                "client_time": time.monotonic() * 1000.0}))
+            await asyncio.sleep(max(0.0, t0 + seq / 100.0 - time.monotonic()))
+        await ws.send(json.dumps({"type": "input", "seq": seq + 1, "v": 0.0, "r": 0.0,
+                                  "deadman": False, "client_time": 0.0}))
+        reader.cancel()
+        return seq
+
+
+def _stats(srv: LiveServer, seconds: float) -> dict:
+    st = httpx.get(srv.url + "/api/status", timeout=10).json()["loop"]
+    return {"seconds": round(seconds, 1), "ticks": st["ticks"],
+            "hz": round(st["ticks"] / max(seconds, 1e-9), 2),
+            "p50_period_error_ms": st["since_start"]["p50_period_error_ms"],
+            "p99_period_error_ms": st["since_start"]["p99_period_error_ms"],
+            "max_period_error_ms": st["max_period_error_ms"],
+            "late_5ms": st["late_5ms"], "overruns": st["overruns"]}
+
+
+def _window(srv: LiveServer, until) -> tuple[dict, object]:
+    """Drive while ``until()`` (polled twice a second, in a thread) returns None; the loop's
+    statistics over that window and the last value of ``until``."""
+    async def go():
+        stop = asyncio.Event()
+        driver = asyncio.create_task(_drive_until(srv.ws_url, stop))
+        await asyncio.sleep(0.5)  # the driver has control
+        httpx.post(srv.url + "/api/status/reset-stats", timeout=10)
+        await asyncio.sleep(0.05)
+        t0 = time.monotonic()
+        result = None
+        while result is None:
+            await asyncio.sleep(0.5)
+            result = await asyncio.to_thread(until, time.monotonic() - t0)
+        seconds = time.monotonic() - t0
+        stats = await asyncio.to_thread(_stats, srv, seconds)
+        stop.set()
+        await driver
+        return stats, result
+
+    return asyncio.run(go())
+
+
+def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
+                max_epochs: int | None = None, timeout_s: float = 1800.0) -> dict:
+    """Run the benchmark (see the module docstring); returns a JSON-able dict."""
+    from quadteleop.demos.formats import collect_pair_files
+    from quadteleop.filter.train import train_filter
+
+    files = collect_pair_files([SYNTHETIC_DIR])[:n_pairs]
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "data"
+        ids = seed_pairs(data / "pairs", files)
+        with LiveServer(data, *([] if viser else ["--no-viser"])) as srv:
+            time.sleep(2.0)
+            baseline, _ = _window(srv, lambda s: True if s >= baseline_s else None)
+            job_box: dict = {}
+
+            def job_done(seconds: float):
+                if "id" not in job_box:
+                    r = httpx.post(srv.url + "/api/train", timeout=30, json={
+                        "pairs": ids, "include_synthetic": False, "max_epochs": max_epochs,
+                        "activate": "manual"})
+                    r.raise_for_status()
+                    job_box["id"], job_box["t0"] = r.json()["job"], time.monotonic()
+                    return None
+                rec = httpx.get(f"{srv.url}/api/train/{job_box['id']}", timeout=10).json()
+                if rec["state"] != "running" or seconds > timeout_s:
+                    job_box["wall_s"] = time.monotonic() - job_box["t0"]
+                    return rec
+                return None
+
+            training, rec = _window(srv, job_done)
+            card = (httpx.get(f"{srv.url}/api/models/{rec['version']}", timeout=10).json()
+                    if rec.get("version") else {})
+    t0 = time.perf_counter()
+    alone = train_filter(files, arch="proposed", seed=0, threads=1)
+    retrain_alone_s = time.perf_counter() - t0
+    ok = (training["p99_period_error_ms"] <= 1.0 and training["late_5ms"] == 0)
+    return {
+        "benchmark": "serve-train", "pairs": [f.name for f in files], "viser": viser,
+        "baseline_driving": baseline, "training": training,
+        "job": {"state": rec["state"], "version": rec.get("version"),
+                "epochs": card.get("epochs_run"), "best_epoch": card.get("best_epoch"),
+                "train_time_s": card.get("train_time_s"),
+                "job_wall_s": round(job_box.get("wall_s", float("nan")), 1),
+                "val_mse": card.get("val_mse"), "tiny_suite": card.get("tiny_suite")},
+        "retrain_without_loop": {"seconds": round(retrain_alone_s, 1),
+                                 "epochs": len(alone.train_losses),
+                                 "best_epoch": alone.best_epoch},
+        "target": "while training: loop p99 period error <= 1 ms and no tick late > 5 ms",
+        "target_met": ok,
+    }
