@@ -24,6 +24,12 @@ export function fmt(x, digits = 2) {
   return x.toFixed(digits).replace("-", "−");
 }
 
+/** A loss / MSE: 4 significant digits, exponent form below 0.001; "–" when not finite. */
+export function fmtLoss(x) {
+  if (typeof x !== "number" || !Number.isFinite(x)) return "–";
+  return (Math.abs(x) < 1e-3 && x !== 0 ? x.toExponential(2) : x.toPrecision(4)).replace("-", "−");
+}
+
 /** Create an element: el("button", {type: "button", onclick}, "text"). */
 export function el(tag, props = {}, ...children) {
   const e = document.createElement(tag);

@@ -1,18 +1,28 @@
 // The Models panel: the filter model versions with their cards, activate, roll back.
 // Touches the DOM; talks REST through `api`.
 
-import { $, el, say, setText } from "../dom.js";
+import { $, el, fmtLoss, say, setText } from "../dom.js";
 
-const CARD_KEYS = ["created", "trained_on", "pairs", "epochs", "val_mse", "parent", "notes"];
+import { suiteText } from "./train.js";
 
-function cardSummary(card) {
-  if (!card || typeof card !== "object") return "";
+/** One line from a version's short card (GET /api/models): source, date, parent, MSE, suite. */
+export function cardSummary(m) {
+  if (!m || typeof m !== "object") return "";
   const parts = [];
-  for (const k of CARD_KEYS) {
-    const v = card[k];
-    if (v === undefined || v === null) continue;
-    parts.push(`${k}: ${typeof v === "object" ? JSON.stringify(v).slice(0, 60) : v}`);
+  if (m.label) parts.push(m.label);
+  if (m.source) parts.push(m.source);
+  if (m.created) parts.push(String(m.created).replace("T", " ").slice(0, 16));
+  if (m.parent) parts.push(`from ${m.parent}`);
+  if (m.epochs_run != null) parts.push(`${m.epochs_run} epochs`);
+  if (Array.isArray(m.pairs)) parts.push(`${m.pairs.length} pairs`);
+  const mse = m.val_mse;
+  if (mse && typeof mse === "object" && mse.new != null) {
+    parts.push(`val MSE ${fmtLoss(mse.new)} (parent ${fmtLoss(mse.active)})`);
+  } else if (typeof mse === "number") {
+    parts.push(`val MSE ${fmtLoss(mse)}`);
   }
+  if (m.tiny_suite) parts.push(`tiny suite: ${suiteText(m.tiny_suite)}`);
+  if (m.read_only) parts.push("read-only");
   return parts.join(" · ");
 }
 
@@ -51,12 +61,25 @@ export class ModelsPanel {
         : "Activate";
       const btn = el("button", {type: "button", disabled: isActive,
         onclick: () => this.activate(m.version)}, label);
-      const details = el("details", {}, el("summary", {}, "card"),
-        el("pre", {}, JSON.stringify(m.card ?? {}, null, 1)));
+      const pre = el("pre", {}, "");
+      const details = el("details", {}, el("summary", {}, "card"), pre);
+      details.addEventListener("toggle", () => {
+        if (details.open && !pre.textContent) this.loadCard(m.version, pre);
+      });
       return el("li", {"data-version": m.version, class: isActive ? "active" : ""},
-        el("span", {class: "name"}, m.version), el("span", {class: "meta"}, cardSummary(m.card)),
+        el("span", {class: "name"}, m.version), el("span", {class: "meta"}, cardSummary(m)),
         el("span", {class: "actions"}, btn), details);
     }));
+  }
+
+  /** The full card (GET /api/models/{version}) into `pre`. */
+  async loadCard(version, pre) {
+    try {
+      const card = await this.api.get(`/api/models/${encodeURIComponent(version)}`);
+      pre.textContent = JSON.stringify(card, null, 1);
+    } catch (err) {
+      pre.textContent = `could not load the card: ${err.detail ?? err.message}`;
+    }
   }
 
   async activate(version) {

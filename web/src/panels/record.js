@@ -61,7 +61,9 @@ export class RecordPanel {
   onCue(cue) {
     setText(this.e["cue-name"], NAMES[cue.manoeuvre] ?? cue.manoeuvre);
     setText(this.e["cue-target"], cue.phase === "cancelled" ? "cancelled"
-      : `target: ${describeTarget(cue.target)}`);
+      : cue.phase === "countdown" && cue.start
+        ? `hold ${describeTarget(cue.start)} · at GO: ${describeTarget(cue.target)}`
+        : `target: ${describeTarget(cue.target)}`);
     if (cue.phase === "done" || cue.phase === "cancelled") {
       this.cueHideAt = performance.now() + 1500;
       setText(this.e["cue-count"], cue.phase === "done" ? "done" : "✕");

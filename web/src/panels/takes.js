@@ -56,7 +56,9 @@ export class TakesPanel {
   takeRow(t) {
     const name = el("span", {class: "name"}, t.label || t.id);
     const info = el("span", {class: "meta"},
-      `${t.role} · ${t.guided ?? "free"} · ${fmt(t.duration_s, 1)} s${t.interrupted ? " · interrupted" : ""}`);
+      `${t.role} · ${t.guided ?? "free"} · ${fmt(t.duration_s, 1)} s`
+      + `${t.status && t.status !== "complete" ? ` · ${t.status}` : ""}`
+      + `${t.interrupted ? " · interrupted" : ""}`);
     const li = el("li", {"data-take": t.id}, name, info);
     const rename = el("button", {type: "button", onclick: () => this.startRename(li, t)}, "Rename");
     const del = el("button", {type: "button", class: "danger", onclick: () => {
@@ -133,9 +135,11 @@ export class TakesPanel {
           this.onPairsChanged();
         } catch (err) { this.msg(`Could not delete: ${err.detail ?? err.message}`, true); }
       }}, "Delete");
-      const off = typeof p.offset_s === "number" ? ` · offset ${fmt(p.offset_s, 2)} s` : "";
+      const o = p.offset_s ?? p.alignment?.offset_s;
+      const off = typeof o === "number" ? ` · offset ${fmt(o, 2)} s` : "";
       return el("li", {"data-pair": p.id}, el("span", {class: "name"}, p.id),
-        el("span", {class: "meta"}, `${p.novice ?? "?"} → ${p.expert ?? "?"}${off}`),
+        el("span", {class: "meta"},
+          `${p.manoeuvre ?? ""} · ${p.novice ?? "?"} → ${p.expert ?? "?"}${off}`),
         el("span", {class: "actions"}, csv, del));
     }));
     if (!this.pairs.length) list.append(el("li", {class: "empty"}, "no pairs yet"));

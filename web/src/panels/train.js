@@ -2,12 +2,20 @@
 // curve, cancel, the result (new against active validation MSE, the tiny suite) and activate.
 // Touches the DOM; talks REST through `api`.
 
-import { $, el, fmt, say, setText, show } from "../dom.js";
+import { $, el, fmt, fmtLoss, say, setText, show } from "../dom.js";
 import { LossPlot } from "../plots.js";
 import { listOf } from "./takes.js";
 
-function suiteText(suite) {
+const DEG = 180 / Math.PI;
+
+/** The tiny suite's result: {falls, peak_roll_rad, peak_pitch_rad, runs} (issue 14's jobs). */
+export function suiteText(suite) {
   if (!suite || typeof suite !== "object") return "–";
+  if ("falls" in suite) {
+    const n = Array.isArray(suite.runs) ? ` of ${suite.runs.length} runs` : "";
+    return `${suite.falls} falls${n} · peak roll ${fmt(suite.peak_roll_rad * DEG, 1)}° · `
+      + `peak pitch ${fmt(suite.peak_pitch_rad * DEG, 1)}°`;
+  }
   const parts = [];
   for (const [k, v] of Object.entries(suite)) {
     if (v === null || typeof v === "object") continue;
@@ -33,6 +41,7 @@ export class TrainPanel {
     this.info = null; // the newest GET /api/train/{job}
     this.polling = false;
     this.result = null;
+    this.curve = new Map(); // epoch -> [train loss, val loss] of the job followed
     this.e["train-start"].addEventListener("click", () => this.start());
     this.e["train-cancel"].addEventListener("click", () => this.cancel());
     this.e["train-activate-btn"].addEventListener("click", () => this.activate());
@@ -81,6 +90,7 @@ export class TrainPanel {
     this.job = jobId;
     this.info = null;
     this.result = null;
+    this.curve.clear();
     show(this.e["train-result"], false);
     this.loss.set([], []);
     if (!this.polling) this.poll();
@@ -94,8 +104,8 @@ export class TrainPanel {
         const info = await this.api.get(`/api/train/${encodeURIComponent(id)}`);
         if (id !== this.job) continue;
         this.info = info;
-        const losses = info.losses ?? {};
-        this.loss.set(losses.train ?? [], losses.val ?? []);
+        if (info.losses) this.loss.set(info.losses.train ?? [], info.losses.val ?? []);
+        else this.addPoint(info);
         if (info.state && info.state !== "running") {
           this.finish(info);
           break;
@@ -109,16 +119,33 @@ export class TrainPanel {
     this.polling = false;
   }
 
+  /** One epoch's losses (from the state's job field or a poll) onto the live curve. */
+  addPoint(job) {
+    const ep = job.epoch;
+    if (!Number.isFinite(ep) || ep < 1 || (job.train_loss == null && job.val_loss == null)) return;
+    const old = this.curve.get(ep);
+    if (old && old[0] === job.train_loss && old[1] === job.val_loss) return;
+    this.curve.set(ep, [job.train_loss, job.val_loss]);
+    const eps = [...this.curve.keys()].sort((a, b) => a - b);
+    const n = eps[eps.length - 1];
+    const train = new Array(n).fill(null), val = new Array(n).fill(null);
+    for (const k of eps) { [train[k - 1], val[k - 1]] = this.curve.get(k); }
+    this.loss.set(train, val);
+  }
+
   finish(info) {
     const state = info.state;
     this.job = null;
     if (state === "done" && info.result) {
-      const r = info.result;
+      // the version and "activated" are the job's own fields; the result has the figures
+      const r = {...info.result, version: info.version ?? info.result.version,
+        activated: info.activated ?? info.result.activated};
       this.result = r;
       setText(this.e["res-version"], r.version ?? "–");
-      setText(this.e["res-new"], fmt(r.val_mse_new, 5));
-      setText(this.e["res-active"], fmt(r.val_mse_active, 5));
+      setText(this.e["res-new"], fmtLoss(r.val_mse_new));
+      setText(this.e["res-active"], fmtLoss(r.val_mse_active));
       setText(this.e["res-suite"], suiteText(r.tiny_suite));
+      this.e["res-new"].classList.toggle("better", r.better === true);
       this.e["train-activate-btn"].disabled = !r.version || !!r.activated;
       setText(this.e["train-activate-btn"], r.activated ? "Activated" : `Activate ${r.version ?? ""}`);
       show(this.e["train-result"], true);
@@ -169,6 +196,7 @@ export class TrainPanel {
     const running = !!job && (job.state === undefined || job.state === "running");
     if (job?.id && running) this.follow(job.id);
     if (running && job.id === this.job) {
+      this.addPoint(job);
       const epochs = job.max_epochs ? ` epoch ${job.epoch ?? 0}/${job.max_epochs}` : "";
       const eta = Number.isFinite(job.eta_s) ? ` · ${Math.round(job.eta_s)} s left` : "";
       this.setProgress(job.progress ?? 0, `${job.phase ?? "running"}${epochs}${eta}`);
