@@ -31,7 +31,7 @@ class FakeRobotProcess:
     """A fake robot in its own process: ``with FakeRobotProcess(mode="joint") as fr: fr.port``."""
 
     def __init__(self, *args: str, port: int = 0, timeout_s: float = 30.0) -> None:
-        self.cmd = [sys.executable, "-m", "quadteleop.bridge.cli", "fake-robot",
+        self.cmd = [sys.executable, "-m", "quadteleop", "fake-robot",
                     "--listen", f"127.0.0.1:{port}", *args]
         self.timeout_s = timeout_s
         self.proc: subprocess.Popen | None = None
