@@ -60,6 +60,9 @@ def test_split_pairs_holds_out_synthetic_and_every_fifth_of_many() -> None:
     assert [n.split("/")[1] for n, _ in held] == list(HELD_OUT_SYNTHETIC)
     train, held = split_pairs(few, include_synthetic=True, synthetic_dir=SYNTHETIC_DIR)
     assert len(train) == 3 + 12 and not {n for n, _ in train} & {n for n, _ in held}
+    five = [(f"p{k:02d}", Path(f"/x/p{k}.csv")) for k in range(5)]
+    train, held = split_pairs(five, include_synthetic=False, synthetic_dir=SYNTHETIC_DIR)
+    assert [n for n, _ in held][0] == "p04" and len(train) == 4
     many = [(f"p{k:02d}", Path(f"/x/p{k}.csv")) for k in range(10)]
     train, held = split_pairs(many, include_synthetic=False, synthetic_dir=SYNTHETIC_DIR)
     assert {"p04", "p09"} <= {n for n, _ in held} and len(train) == 8
@@ -78,6 +81,8 @@ def test_a_short_job_makes_a_version_with_its_card(manager: JobManager, tmp_path
     assert card["parent"] == "default" and card["epochs_run"] == 2
     assert {p["id"] for p in card["pairs"]} == {p["id"] for p in manager.pairs.list()}
     assert card["val_mse"]["new"] > 0 and card["val_mse"]["active"] > 0
+    assert card["val_mse"]["on"] == "held-out synthetic pairs"  # fewer than 5 user pairs
+    assert card["val_mse"]["by_set"]["synthetic"]["pairs"] == 4
     # the default was trained on the held-out synthetic pairs, and the card says so
     assert sorted(card["val_mse"]["active_trained_on_held_out"]) == sorted(HELD_OUT_SYNTHETIC)
     assert job["activated"] == (card["val_mse"]["new"] < card["val_mse"]["active"])

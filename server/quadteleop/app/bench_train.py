@@ -34,6 +34,7 @@ from pathlib import Path
 
 import httpx
 
+from .jobs import USER_HOLDOUT_MIN
 from .live import LiveServer
 from .settings import SYNTHETIC_DIR
 
@@ -119,10 +120,17 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
     from quadteleop.demos.formats import collect_pair_files
     from quadteleop.filter.train import train_filter
 
-    files = collect_pair_files([SYNTHETIC_DIR])[:n_pairs]
+    every = collect_pair_files([SYNTHETIC_DIR])
+    files = every[:n_pairs]
+    # a job holds out every fifth user pair: put a spare pair at each of those places, so the
+    # job trains on exactly the files bench filter-retrain uses
+    seeded, spare, k = list(files), iter(every[n_pairs:]), USER_HOLDOUT_MIN - 1
+    while len(seeded) >= USER_HOLDOUT_MIN and k < len(seeded):
+        seeded.insert(k, next(spare))
+        k += 5
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data"
-        ids = seed_pairs(data / "pairs", files)
+        ids = seed_pairs(data / "pairs", seeded)
         with LiveServer(data, *([] if viser else ["--no-viser"])) as srv:
             time.sleep(2.0)
             baseline, _ = _window(srv, lambda s: True if s >= baseline_s else None)
@@ -155,6 +163,8 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
         "job": {"state": rec["state"], "version": rec.get("version"),
                 "epochs": card.get("epochs_run"), "best_epoch": card.get("best_epoch"),
                 "train_time_s": card.get("train_time_s"),
+                "trained_on": [Path(p["file"]).name for p in card.get("pairs", [])],
+                "held_out": [p["id"] for p in card.get("held_out", [])],
                 "job_wall_s": round(job_box.get("wall_s", float("nan")), 1),
                 "val_mse": card.get("val_mse"), "tiny_suite": card.get("tiny_suite")},
         "retrain_without_loop": {"seconds": round(retrain_alone_s, 1),

@@ -22,10 +22,13 @@ state's ``job`` field is :meth:`JobManager.state_field`. Cancel sets an event th
 reads after each epoch and, if the process has not ended 1 s later, terminates it: a
 cancelled job ends within 2 s and never produces a version.
 
-Held-out pairs: the synthetic pairs ``pair_012``-``pair_015`` (one of each kind) are never
-trained on by a job and are always held out; when 10 or more user pairs are selected, every
-fifth of them (in id order) is held out too. The shipped default was trained on the
-synthetic four, so its figure on them is in-sample (the card says so).
+Held-out pairs: with 5 or more user pairs selected, every fifth of them (in id order) is held
+out; the synthetic pairs ``pair_012``-``pair_015`` (one of each kind) are never trained on by
+a job and are always held out too. The comparison (``val_mse.new`` / ``.active``, and
+``"if_better"``) is made on the held-out *user* pairs when there are any: neither model was
+trained on them. With fewer than 5 user pairs it falls back to the synthetic four, on which
+the shipped default was trained (in-sample for it; the card says so). Both figures are in
+the card (``val_mse.by_set``).
 
 Example::
 
@@ -55,7 +58,7 @@ log = logging.getLogger("quadteleop.jobs")
 HELD_OUT_SYNTHETIC = ("pair_012_to_max", "pair_013_halt", "pair_014_reversal",
                       "pair_015_mixture")
 #: user pairs from which every fifth is held out
-USER_HOLDOUT_MIN = 10
+USER_HOLDOUT_MIN = 5
 #: wait after a cancel request before the job process is terminated (s)
 CANCEL_GRACE_S = 1.0
 #: how long a finished job stays in the state's ``job`` field (s)
@@ -121,7 +124,10 @@ def job_main(spec: dict, out_q, cancel) -> None:
         from .registry import validate_model_file
 
         train_files = [Path(p) for _, p in spec["train"]]
-        held = [read_pair_csv(p) for _, p in spec["held_out"]]
+        sets = {"user": [read_pair_csv(p) for n, p in spec["held_out"]
+                         if not n.startswith("synthetic/")],
+                "synthetic": [read_pair_csv(p) for n, p in spec["held_out"]
+                              if n.startswith("synthetic/")]}
         send("phase", phase="training")
 
         def progress(epoch: int, n: int, tl: float, vl: float) -> bool:
@@ -138,14 +144,17 @@ def job_main(spec: dict, out_q, cancel) -> None:
         save_model(res.model, res.arch, res.config, res.card, tmp)
         validate_model_file(tmp)
         send("phase", phase="comparing")
-        val_new = evaluate(res.model, held) if held else None
         active_net = load_model(spec["active_path"])[0]
-        val_active = evaluate(active_net, held) if held else None
+        by_set = {k: {"pairs": len(v), "new": evaluate(res.model, v),
+                      "active": evaluate(active_net, v)} for k, v in sets.items() if v}
+        main = by_set.get("user") or by_set.get("synthetic") or {}
+        val_new, val_active = main.get("new"), main.get("active")
         send("phase", phase="evaluating")
         tiny = run_tiny_suite(tmp, lambda d, n: send("suite", done=d, total=n)) \
             if spec.get("tiny_suite", True) else None
         send("done", tmp=str(tmp), card=res.card, val_mse_new=val_new,
-             val_mse_active=val_active, tiny_suite=tiny)
+             val_mse_active=val_active, val_mse_by_set=by_set,
+             val_on="user" if "user" in by_set else "synthetic", tiny_suite=tiny)
     except Exception as exc:  # reported to the web process; the job ends
         send("failed", error=f"{type(exc).__name__}: {exc}"[:400])
 
@@ -355,7 +364,9 @@ class JobManager:
                 "pairs": [{"id": n, "file": job["_files"][n]} for n in job["pairs"]],
                 "held_out": [{"id": n, "file": job["_files"][n]} for n in held_names],
                 "val_mse": {"new": msg["val_mse_new"], "active": msg["val_mse_active"],
-                            "active_version": parent, "on": "held-out pairs",
+                            "active_version": parent,
+                            "on": f"held-out {msg['val_on']} pairs",
+                            "by_set": msg["val_mse_by_set"],
                             "active_trained_on_held_out": in_sample},
                 "tiny_suite": msg["tiny_suite"], "request": job["request"]}
         with self._lock:
