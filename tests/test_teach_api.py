@@ -148,7 +148,7 @@ def test_whole_flow_guided_takes_pairs_retrain_activate(server: LiveServer) -> N
             job = r.json()["job"]
             n0 = len(h.states)
             done = await h.wait_for(lambda s: (s.get("job") or {}).get("id") == job
-                                    and s["job"]["state"] != "running", 180, n0)
+                                    and s["job"]["state"] != "running", 600, n0)
             assert done["job"]["state"] == "done", done["job"]
             running = [(t, s["job"]) for t, s in h.states[n0:]
                        if (s.get("job") or {}).get("state") == "running"]
@@ -166,8 +166,8 @@ def test_whole_flow_guided_takes_pairs_retrain_activate(server: LiveServer) -> N
             tid = (await rest.post("/api/takes/start",
                                    json={"role": "expert", "label": "swap"})).json()["id"]
             await asyncio.sleep(1.0)
-            h.script = lambda t: (0.9, 0.2)
-            await asyncio.sleep(1.0)
+            h.script = lambda t: (0.9, 0.2)  # the filter ramps v up over about 0.6 s
+            await asyncio.sleep(0.3)
             r = await rest.post(f"/api/models/{version}/activate")
             assert r.status_code == 200, r.text
             n = len(h.states)

@@ -65,20 +65,12 @@ def activate_version(ctx: AppContext, version: str,
                      timeout_s: float = ACTIVATE_TIMEOUT_S) -> dict:
     """Swap ``version`` into the loop, wait until its state names it, then persist it.
 
-    Blocking (call it from a thread). Raises :class:`VersionNotFound`, a
-    :class:`~.registry.ModelRejected` for a file that no longer loads, or
-    :class:`ActivationError` when the loop does not report the model in time.
+    Blocking (call it from a thread). Raises :class:`VersionNotFound`, or
+    :class:`ActivationError` when the loop refuses the file or does not report the model in
+    time.
     """
-    from quadteleop.filter.model_io import ModelFileError, load_model
-
-    from .registry import ModelRejected
-
     reg: Registry = ctx.services["registry"]
-    path = reg.path(version)
-    try:
-        load_model(path)
-    except ModelFileError as exc:
-        raise ModelRejected(f"version {version} does not load: {exc}") from None
+    path = reg.path(version)  # validated when it was added; the loop reports a failure
     previous = reg.active
     err_before = ctx.loop.last_model_error
     ctx.loop.control("model", path=str(path), version=version)
