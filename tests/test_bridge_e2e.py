@@ -102,9 +102,11 @@ def require_real_time(real_time: bool, log) -> None:
     """Skip (with the figures) when the shared machine let no run keep 200 Hz real time: a
     gait slowed in wall time measures the machine, not the bridge."""
     if not real_time:
-        pytest.skip(f"machine too busy for real time: {log.late_ticks} late driver ticks, "
-                    f"robot ticks {log.robot_seq[-1] - log.robot_seq[WALK_FROM]} of "
-                    f"{len(log.t) - WALK_FROM - 1}, load {os.getloadavg()[0]:.1f}")
+        n = len(log.t) - WALK_FROM - 1
+        pytest.skip(f"machine too busy for real time: {n} driver ticks took "
+                    f"{log.tick_wall[-1] - log.tick_wall[WALK_FROM]:.2f} s, robot ticks "
+                    f"{log.robot_seq[-1] - log.robot_seq[WALK_FROM]}, "
+                    f"load {os.getloadavg()[0]:.1f}")
 
 
 def test_round_trip_joint_mode_matches_the_simulator(sim_speed):
@@ -233,13 +235,14 @@ def test_server_killed_the_robot_holds_standing_on_its_own():
     assert len(got) > 200
     assert len({p.echo_seq for p in got}) == 1, "no command after the kill"
     # hold_us: time since that last command reached the robot
+    # (measured at send, a physics step after the tick's watchdog decision)
     for p in got:
-        held = bool(p.status & ST_WATCHDOG)
-        assert held == (p.hold_us >= 95_000), (p.hold_us, p.status)
-        if p.hold_us >= 100_000:
-            assert p.status & ST_STANDING
+        if p.status & ST_WATCHDOG:
+            assert p.hold_us >= 95_000 and p.status & ST_STANDING, (p.hold_us, p.status)
+        else:
+            assert p.hold_us < 95_000 + 20_000, (p.hold_us, p.status)
     first = next(p for p in got if p.status & ST_WATCHDOG)
-    assert first.hold_us <= 100_000 or first is got[0]
+    assert first.hold_us <= 100_000 + 10_000 or first is got[0], first.hold_us
     last = got[-1]
     assert last.truth_pos[2] > 0.15, "standing, not fallen"
     assert np.linalg.norm(last.truth_lin_vel[:2]) < 0.05, "stopped"

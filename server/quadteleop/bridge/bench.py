@@ -95,6 +95,7 @@ class DriveLog:
     cost: list[float] = field(default_factory=list)
     robot_seq: list[int] = field(default_factory=list)
     late_ticks: int = 0
+    tick_wall: list[float] = field(default_factory=list)  # s since start, at each tick's end
     fell: bool = False
 
 
@@ -128,6 +129,7 @@ def drive(backend, command: Callable[[float], tuple[float, float]], seconds: flo
         log.yaw.append(float(state.base_rpy[2]))
         log.ok.append(bool(status["ok"]))
         log.robot_seq.append(getattr(getattr(backend, "newest", None), "seq", -1))
+        log.tick_wall.append(time.perf_counter() - t0)
         log.fell = log.fell or state.fell
         if realtime:
             wait = t0 + (k + 1) * dt - time.perf_counter()
@@ -152,11 +154,13 @@ def forward_speed(log: DriveLog, walk_from: int) -> float:
 
 
 def kept_real_time(log: DriveLog, walk_from: int = 0, share: float = 0.98) -> bool:
-    """Whether a bridged run kept real time: the driver was late on at most 2 % of its
-    ticks, and the robot sent (at least) ``share`` of a state per driver tick."""
+    """Whether a bridged run kept real time from tick ``walk_from`` on: the driver's ticks
+    took at most 1/``share`` of their wall time (late ticks are caught up, so a few do not
+    matter), and the robot sent at least ``share`` of a state per driver tick."""
     n = len(log.t) - walk_from
+    wall = log.tick_wall[-1] - log.tick_wall[walk_from]
     robot_ticks = log.robot_seq[-1] - log.robot_seq[walk_from]
-    return log.late_ticks <= 0.02 * n and robot_ticks >= share * (n - 1)
+    return wall * share <= (n - 1) * 0.005 + 0.01 and robot_ticks >= share * (n - 1)
 
 
 def stand_then_walk(v: float, r: float = 0.0, stand_s: float = 1.0):

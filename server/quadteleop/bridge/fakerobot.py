@@ -14,8 +14,8 @@ Each tick it:
 3. otherwise follows the command: joint mode sets the 12 targets and the (clamped) gains;
    velocity mode runs its own ``GaitController`` on the received (v̂, r̂) (the server sends
    the filtered command; the filter does not run on board here). The ``CMD_STAND`` flag holds
-   the standing pose; a new ``reset_gen`` re-places the simulated robot standing at the
-   origin (a real robot would stand up where it is);
+   the standing pose; a new ``reset_gen`` (or a new server session) re-places the simulated
+   robot standing at the origin (a real robot would stand up where it is);
 4. steps the simulator one control period and sends a state packet to the sender of the
    newest valid command, through the outbound impairment.
 
@@ -94,7 +94,7 @@ class FakeRobot:
         self.cmd = None  # newest valid command
         self.cmd_arrival_us = 0
         self.reply_to: tuple | None = None
-        self.applied_gen: int | None = None
+        self.applied_gen: tuple[int, int] | None = None  # (session, reset_gen) applied
         self.counts = {"ticks": 0, "overruns": 0, "tx": 0, "send_errors": 0,
                        "watchdog_engaged": 0, "resets": 0}
         self._watchdog = True
@@ -161,8 +161,8 @@ class FakeRobot:
             if self.ctl is not None:
                 self.ctl.reset()
         else:
-            if cmd.reset_gen != self.applied_gen:
-                self.applied_gen = cmd.reset_gen
+            if (cmd.session, cmd.reset_gen) != self.applied_gen:
+                self.applied_gen = (cmd.session, cmd.reset_gen)
                 self.counts["resets"] += 1
                 self.state = sim.reset()
                 self._prev_vel = self.state.base_lin_vel.copy()
@@ -198,7 +198,7 @@ class FakeRobot:
             hold_us=max(0, min(t - self.cmd_arrival_us, 0xFFFFFFFF)),
             robot_t_us=int((time.monotonic() - self._t_start) * 1e6), status=status,
             cmd_rx=self.rx.accepted & 0xFFFFFFFF, cmd_gaps=self.rx.gaps & 0xFFFFFFFF,
-            reset_gen=(self.applied_gen or 0) & 0xFFFF, contacts=contacts,
+            reset_gen=self.applied_gen[1] if self.applied_gen else 0, contacts=contacts,
             joint_pos=tuple(s.joint_pos), joint_vel=tuple(s.joint_vel),
             joint_torque=tuple(s.joint_torque), quat=tuple(s.base_quat),
             gyro=tuple(quat_rotate(inv, s.base_ang_vel)),
