@@ -299,3 +299,18 @@ def test_cli_registers_its_commands():
         with pytest.raises(ValueError):
             parse_listen(bad)
     assert main(["fake-robot", "--listen", "127.0.0.1:0", "--loss", "1.5"]) == 2
+
+
+def test_quaternion_helpers_match_pybullet():
+    import pybullet as pb
+
+    from quadteleop.bridge.udp import quat_rotate, quat_to_rpy
+
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        v = rng.normal(size=3)
+        m = np.array(pb.getMatrixFromQuaternion(q)).reshape(3, 3)
+        assert quat_rotate(q, v) == pytest.approx(m @ v, abs=1e-9)
+        assert quat_to_rpy(q) == pytest.approx(pb.getEulerFromQuaternion(q), abs=1e-9)

@@ -22,6 +22,7 @@ Example::
 
 from __future__ import annotations
 
+import math
 import os
 import socket
 import time
@@ -64,43 +65,48 @@ def standing_targets() -> np.ndarray:
     return np.array([abd, sol.motor1, sol.motor2] * len(LEG_NAMES))
 
 
-def quat_to_rpy(q: np.ndarray) -> np.ndarray:
+def quat_to_rpy(q) -> np.ndarray:
     """(x, y, z, w) → roll, pitch, yaw (rad), the convention of pybullet's getEuler."""
-    x, y, z, w = q
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    x, y, z, w = (float(c) for c in q)
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return np.array([roll, pitch, yaw])
 
 
-def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate ``v`` by the unit quaternion (x, y, z, w): body → world."""
-    u, w = q[:3], q[3]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+def quat_rotate(q, v) -> np.ndarray:
+    """Rotate ``v`` by the unit quaternion (x, y, z, w): body → world (plain floats: this
+    runs every tick, where numpy's per-call overhead on 3-vectors dominates)."""
+    x, y, z, w = (float(c) for c in q)
+    vx, vy, vz = (float(c) for c in v)
+    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
+    return np.array([vx + w * tx + (y * tz - z * ty),
+                     vy + w * ty + (z * tx - x * tz),
+                     vz + w * tz + (x * ty - y * tx)])
 
 
 def state_to_robot_state(p: StatePacket, t: float, dt: float = CONTROL_DT) -> RobotState:
     """A state packet as the loop's :class:`RobotState`. Without the sim-truth block the
     base position and linear velocity are zeros (a real robot knows no world position)."""
-    quat = np.array(p.quat, dtype=float)
-    norm = float(np.linalg.norm(quat))
-    quat = quat / norm if norm > 1e-6 else np.array([0.0, 0.0, 0.0, 1.0])
-    qd = np.array(p.joint_vel, dtype=float)
-    tau = np.array(p.joint_torque, dtype=float)
+    x, y, z, w = p.quat
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    quat = (x / norm, y / norm, z / norm, w / norm) if norm > 1e-6 else (0.0, 0.0, 0.0, 1.0)
+    qd = np.array(p.joint_vel)
+    tau = np.array(p.joint_torque)
     truth = bool(p.status & ST_TRUTH)
+    zeros = (0.0, 0.0, 0.0)
     return RobotState(
         t=t,
-        base_pos=np.array(p.truth_pos, dtype=float) if truth else np.zeros(3),
-        base_quat=quat,
+        base_pos=np.array(p.truth_pos if truth else zeros),
+        base_quat=np.array(quat),
         base_rpy=quat_to_rpy(quat),
-        base_lin_vel=np.array(p.truth_lin_vel, dtype=float) if truth else np.zeros(3),
-        base_ang_vel=quat_rotate(quat, np.array(p.gyro, dtype=float)),
-        joint_pos=np.array(p.joint_pos, dtype=float),
+        base_lin_vel=np.array(p.truth_lin_vel if truth else zeros),
+        base_ang_vel=quat_rotate(quat, p.gyro),
+        joint_pos=np.array(p.joint_pos),
         joint_vel=qd,
         joint_torque=tau,
         foot_contacts=np.array([bool(p.contacts >> i & 1) for i in range(4)]),
-        energy=float(np.abs(qd * tau).sum() * dt),
+        energy=float(sum(abs(a * b) for a, b in zip(p.joint_vel, p.joint_torque)) * dt),
         fell=bool(p.status & ST_FELL),
     )
 
