@@ -26,6 +26,7 @@ from quadteleop.bridge.bench import (
     forward_speed,
     kept_real_time,
     stand_then_walk,
+    wait_for_link,
 )
 from quadteleop.bridge.protocol import (
     CMD_STAND,
@@ -61,17 +62,8 @@ def sim_speed() -> float:
 def connect(fr: FakeRobotProcess, mode: str = "joint", timeout_s: float = 3.0) -> UdpBackend:
     """A backend to the fake robot, its link up (the robot answering, its watchdog off)."""
     b = UdpBackend("127.0.0.1", fr.port, mode=mode)
-    b.reset()
-    deadline = time.monotonic() + timeout_s
-    q = standing_targets()
-    while time.monotonic() < deadline:
-        b.send_joint_targets(q)
-        if mode == "velocity":
-            b.send_velocity(0.0, 0.0)
-        b.step()
-        if b.link_status()["ok"]:
-            return b
-        time.sleep(0.005)
+    if wait_for_link(b, timeout_s):
+        return b
     b.close()
     raise AssertionError(f"link never came up: {b.link_status()}")
 

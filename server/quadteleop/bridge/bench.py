@@ -168,6 +168,22 @@ def stand_then_walk(v: float, r: float = 0.0, stand_s: float = 1.0):
     return lambda t: (0.0, 0.0) if t < stand_s else (v, r)
 
 
+def wait_for_link(backend, timeout_s: float = 3.0) -> bool:
+    """Reset, then send standing commands at 200 Hz until ``link_status()`` is ok (the
+    robot answers and its watchdog is off); False after ``timeout_s``."""
+    backend.reset()
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if backend.mode == "velocity":
+            backend.send_velocity(0.0, 0.0)
+        backend.send_joint_targets(backend.standing_q)
+        backend.step()
+        if backend.link_status()["ok"]:
+            return True
+        time.sleep(0.005)
+    return False
+
+
 def _ms(xs, q: float) -> float:
     return float(np.percentile(np.asarray(xs) * 1000.0, q)) if len(xs) else float("nan")
 
@@ -192,8 +208,8 @@ def run_bridge_bench(seconds: float = 10.0, mode: str = "joint", loss: float = 0
     with FakeRobotProcess(*args) as fr:
         bridge = UdpBackend("127.0.0.1", fr.port, mode=mode)
         try:
-            bridge.reset()
-            time.sleep(0.1)
+            if not wait_for_link(bridge):
+                raise RuntimeError(f"the fake robot never answered: {bridge.link_status()}")
             bridge.reset()
             blog = drive(bridge, cmd, total, GaitController("learned"))
             rtt = list(bridge._rtt)

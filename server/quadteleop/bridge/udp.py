@@ -150,6 +150,8 @@ class UdpBackend:
         self._stand = True
         self._tick = 0
         self._stand_q = standing_targets()
+        #: the 12 standing joint targets (rad)
+        self.standing_q = self._stand_q.copy()
         self._q = self._stand_q.copy()
         self._vr = (0.0, 0.0)
         self.newest: StatePacket | None = None
