@@ -9,7 +9,7 @@ each refusal under one name of ``DROP_KINDS``:
 3. ``session``: a sender session other than the current one while the current one is alive
    (a valid packet within ``session_timeout_s``), or one that was current before (a replay);
    a new session is taken once the old one has been silent that long (a restarted peer);
-4. ``duplicate``: a seq already seen (the last 512 are remembered);
+4. ``duplicate``: a seq already seen (the last 1024 are remembered);
    ``out_of_order``: older than the newest accepted seq (only the newest state counts);
 5. ``late``: its one-way transit (our receive time minus its ``t_us``) exceeds the smallest
    transit of the last 2 s by more than ``late_s``; the clocks need no sync because only
@@ -43,7 +43,7 @@ _TS = struct.Struct("qq")
 _ANC = socket.CMSG_SPACE(_TS.size)
 RECV_BUFSIZE = MAX_SIZE + 64
 #: seqs remembered behind the newest (duplicates, and the loss window)
-SEEN = 512
+SEEN = 1024
 _SEEN_MASK = (1 << SEEN) - 1
 
 
@@ -89,7 +89,7 @@ class Receiver:
     """Checks and counts what arrives from one peer (see the module docstring)."""
 
     def __init__(self, accept_kinds: tuple[int, ...], session_timeout_s: float = 0.1,
-                 late_s: float = 0.05, window: int = 400) -> None:
+                 late_s: float = 0.05, window: int = 1000) -> None:
         self.accept_kinds = accept_kinds
         self.session_timeout_us = int(session_timeout_s * 1e6)
         self.late_us = int(late_s * 1e6)
