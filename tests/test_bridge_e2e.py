@@ -161,6 +161,7 @@ def test_fake_robot_killed_then_restarted():
                 t_lost = time.perf_counter()
             time.sleep(0.005)
         assert t_lost is not None and t_lost - t_kill < 0.150, "lost link within 150 ms"
+        print(f"robot killed: link lost after {1000 * (t_lost - t_kill):.0f} ms")
         # a fresh listener on the robot's port: whatever the loop passes, no motion goes out
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as ear:
             ear.bind(("127.0.0.1", port))
@@ -199,6 +200,10 @@ DRIVER = textwrap.dedent("""
 """)
 
 
+def last_z(states) -> float:
+    return states[-1].truth_pos[2]
+
+
 def test_server_killed_the_robot_holds_standing_on_its_own():
     with FakeRobotProcess() as fr:
         drv = subprocess.Popen([sys.executable, "-c", DRIVER, str(fr.port)],
@@ -234,6 +239,8 @@ def test_server_killed_the_robot_holds_standing_on_its_own():
         else:
             assert p.hold_us < 95_000 + 20_000, (p.hold_us, p.status)
     first = next(p for p in got if p.status & ST_WATCHDOG)
+    print(f"driver killed: the robot's watchdog held it {first.hold_us / 1000:.1f} ms after "
+          f"the last command; at the end z = {last_z(got):.3f} m")
     assert first.hold_us <= 100_000 + 10_000 or first is got[0], first.hold_us
     last = got[-1]
     assert last.truth_pos[2] > 0.15, "standing, not fallen"
@@ -384,6 +391,8 @@ def test_through_the_server_walk_kill_restart_rearm(tmp_path):
                     lost = await d.wait_for(lambda s: not link(s).get("ok", True), 2, n)
                     t_lost = next(t for t, s in d.states[n:] if s is lost)
                     assert t_lost - t_kill < 0.150, f"lost link after {t_lost - t_kill:.3f} s"
+                    print(f"server: robot killed, the page's state said so after "
+                          f"{1000 * (t_lost - t_kill):.0f} ms: {lost['safety']['reason']}")
                     assert lost["raw"] == {"v": 0.0, "r": 0.0} and "link" in lost["safety"]["reason"]
                     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as ear:
                         ear.bind(("127.0.0.1", port))
