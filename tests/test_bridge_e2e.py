@@ -90,12 +90,20 @@ def walk(fr: FakeRobotProcess, mode: str = "joint", tries: int = 3):
         b.close()
 
 
+def busy_skip(why: str) -> None:
+    """Skip on a shared, overloaded developer machine; in CI (``CI`` set, a quiet machine of
+    the same kind) the same condition fails, so CI never passes a bridge it did not drive."""
+    if os.environ.get("CI"):
+        pytest.fail(why)
+    pytest.skip(why)
+
+
 def require_real_time(real_time: bool, log) -> None:
     """Skip (with the figures) when the shared machine let no run keep 200 Hz real time: a
     gait slowed in wall time measures the machine, not the bridge."""
     if not real_time:
         n = len(log.t) - WALK_FROM - 1
-        pytest.skip(f"machine too busy for real time: {n} driver ticks took "
+        busy_skip(f"machine too busy for real time: {n} driver ticks took "
                     f"{log.tick_wall[-1] - log.tick_wall[WALK_FROM]:.2f} s, robot ticks "
                     f"{log.robot_seq[-1] - log.robot_seq[WALK_FROM]}, "
                     f"load {os.getloadavg()[0]:.1f}")
@@ -340,7 +348,7 @@ async def _walk_through(srv, d, seconds: float = 5.0, tries: int = 3) -> float:
         warnings.warn("walk disturbed by a lost link (busy machine): walking again",
                       stacklevel=1)
     else:
-        pytest.skip(f"machine too busy: every walk lost the link (load "
+        busy_skip(f"machine too busy: every walk lost the link (load "
                     f"{os.getloadavg()[0]:.1f})")
     return _speed_from_states(walked)
 
