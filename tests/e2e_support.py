@@ -82,10 +82,10 @@ def open_dashboard(browser: Any, base_url: str, *, viewport: tuple[int, int] = (
     return ctx, page, log
 
 
-def take_control(page: Any) -> None:
+def take_control(page: Any, timeout_ms: float = 10_000) -> None:
     """Click "Take control" and wait until the page's state says it drives."""
-    page.click("#btn-take")
-    page.wait_for_function("window.quadteleop.role() === 'driver'", timeout=10_000)
+    page.click("#btn-take", timeout=timeout_ms)
+    page.wait_for_function("window.quadteleop.role() === 'driver'", timeout=timeout_ms)
 
 
 class ServerProbe:

@@ -21,6 +21,8 @@ from PIL import Image
 from playwright.sync_api import Error as PlaywrightError
 
 from e2e_support import (
+    CHROMIUM_ARGS,
+    PageLog,
     ServerProbe,
     frame_intervals,
     launch_chromium,
@@ -403,6 +405,10 @@ def test_whole_flow_record_pair_retrain_activate(server, browser, probe):
 
         page.click("#tab-takes")
         page.wait_for_function("document.querySelectorAll('#takes-list li[data-take]').length >= 2")
+        page.select_option("#takes-replay-filter", "off")  # replay a take with the filter off
+        page.locator("#takes-list li[data-take] button", has_text="Replay").first.click()
+        page.locator("#st-replay").wait_for(state="visible", timeout=10_000)
+        page.wait_for_function("quadteleop.state().filter.mode === 'off'", timeout=5000)
         assert page.locator("#pair-novice option").count() >= 1
         assert page.locator("#pair-expert option").count() >= 1
         page.click("#pair-make")
@@ -435,34 +441,230 @@ def test_whole_flow_record_pair_retrain_activate(server, browser, probe):
         ctx.close()
 
 
+def _measure_frames(page, shown: bool) -> dict:
+    """Frame intervals and input gaps over 8 s, the 3-D view shown or hidden."""
+    page.evaluate(f"quadteleop.test.showViser({str(shown).lower()})")
+    if shown:
+        wait_viser_canvas(page)
+        page.wait_for_timeout(5000)  # shader compilation and the first frames
+    else:
+        page.wait_for_timeout(1000)
+    draws0 = page.evaluate("quadteleop.counts().draws")
+    n0 = page.evaluate("quadteleop.inputGaps().count")
+    iv = frame_intervals(page, 8.0)
+    draws = page.evaluate("quadteleop.counts().draws") - draws0
+    gaps = page.evaluate("quadteleop.inputGaps()")
+    recent = gaps["recent"][-min(len(gaps["recent"]), gaps["count"] - n0):]
+    return {"p50": percentile(iv, 0.5), "p95": percentile(iv, 0.95), "fps": len(iv) / 8.0,
+            "draws": draws / 8.0, "gap99": percentile(recent, 0.99),
+            "gapmax": max(recent) if recent else float("nan")}
+
+
+def _report(name: str, r: dict) -> None:
+    print(f"\n{name}: frame p50 {r['p50']:.1f} ms, p95 {r['p95']:.1f} ms, {r['fps']:.0f} frames/s, "
+          f"{r['draws']:.0f} plot draws/s; input gap p99 {r['gap99']:.1f} ms, "
+          f"max {r['gapmax']:.1f} ms")
+
+
 @pytest.mark.benchmark
 @pytest.mark.e2e
 def test_frame_time_p95_while_streaming_and_plotting(server, browser, probe):
+    """Streaming (the stick held) and plotting, with the 3-D view hidden, then shown; then shown
+    once more in a browser without site isolation (viser in the page's renderer process)."""
     ctx, page, log = open_dashboard(browser, server.url)
     try:
         wait_viser_canvas(page)
         take_control(page)
         drag_stick(page, dy_px=-60, dx_px=20)
-        results = {}
-        for shown in (False, True):
-            page.evaluate(f"quadteleop.test.showViser({str(shown).lower()})")
-            if shown:
-                wait_viser_canvas(page)
-                page.wait_for_timeout(5000)  # shader compilation and the first frames
-            else:
-                page.wait_for_timeout(1000)
-            draws0 = page.evaluate("quadteleop.counts().draws")
-            iv = frame_intervals(page, 8.0)
-            draws = page.evaluate("quadteleop.counts().draws") - draws0
-            gaps = page.evaluate("quadteleop.inputGaps()")["recent"]
-            results[shown] = (percentile(iv, 0.5), percentile(iv, 0.95), len(iv) / 8.0,
-                              draws / 8.0, percentile(gaps, 0.99))
+        hidden = _measure_frames(page, False)
+        shown = _measure_frames(page, True)
         page.mouse.up()
-        for shown, (p50, p95, fps, dps, gap99) in results.items():
-            print(f"\n3-D view {'shown' if shown else 'hidden'}: frame p50 {p50:.1f} ms, "
-                  f"p95 {p95:.1f} ms, {fps:.0f} frames/s, {dps:.0f} plot draws/s, "
-                  f"input gap p99 {gap99:.1f} ms")
-        assert results[False][1] <= 33.0, results
+        _report("3-D view hidden", hidden)
+        _report("3-D view shown", shown)
+        assert hidden["p95"] <= 33.0, hidden
         assert log.errors == [], log.errors
     finally:
         ctx.close()
+
+    # for comparison: the viser iframe in the page's own renderer process (site isolation off,
+    # so the Origin-Agent-Cluster header cannot give it a process of its own)
+    shared = browser.browser_type.launch(executable_path=require_chromium(),
+                                         args=[*CHROMIUM_ARGS, "--disable-site-isolation-trials"])
+    try:
+        ctx, page, log = open_dashboard(shared, server.url)
+        take_control(page, timeout_ms=60_000)
+        wait_viser_canvas(page, timeout_ms=120_000)
+        drag_stick(page, dy_px=-60, dx_px=20)
+        same_process = _measure_frames(page, True)
+        page.mouse.up()
+        _report("3-D view shown, viser in the page's process (site isolation off)", same_process)
+        ctx.close()
+    finally:
+        shared.close()
+
+
+@pytest.mark.e2e
+def test_losing_focus_sends_one_release_and_stops_the_stream(server, browser, probe):
+    ctx, page, log = open_dashboard(browser, server.url)
+    try:
+        take_control(page)
+        page.locator("body").click(position={"x": 5, "y": 5})
+        page.keyboard.down("w")
+        probe.wait_for(lambda s: s["robot"]["forward_speed"] > 0.05 and s["safety"]["deadman"],
+                       timeout_s=15, what="W to walk")
+        page.evaluate("window.dispatchEvent(new Event('blur'))")  # what the browser fires
+        st = probe.wait_for(lambda s: s["safety"]["deadman"] is False, timeout_s=3,
+                            what="the release input after the blur")
+        assert st["safety"]["watchdog"] is False  # a release message, not silence, stopped it
+        sent = page.evaluate("quadteleop.counts().inputsSent")
+        page.wait_for_timeout(500)
+        assert page.evaluate("quadteleop.counts().inputsSent") == sent  # and then silence
+        assert_stopped(probe, "the robot to stop after the window lost focus")
+        page.keyboard.up("w")
+        assert log.errors == [], log.errors
+    finally:
+        ctx.close()
+
+
+FAKE_GAMEPAD = """
+window.__pad = {connected: true, index: 0, id: "e2e pad (STANDARD GAMEPAD)", mapping: "standard",
+  axes: [0, 0, 0, 0], buttons: Array.from({length: 17}, () => ({pressed: false, value: 0}))};
+window.__padPlugged = true;
+navigator.getGamepads = () => [window.__padPlugged ? window.__pad : null, null, null, null];
+"""
+
+
+@pytest.mark.e2e
+def test_gamepad_drives_with_the_deadman_and_stops_on_disconnect(server, browser, probe):
+    """The Gamepad API itself is emulated (no pad in CI): navigator.getGamepads() is replaced."""
+    ctx = browser.new_context(viewport={"width": 1280, "height": 800})
+    ctx.add_init_script(FAKE_GAMEPAD)
+    page = ctx.new_page()
+    try:
+        page.goto(server.url + "/?testhook=1")
+        page.wait_for_function("window.quadteleop && quadteleop.counts().state > 5")
+        take_control(page)
+        page.evaluate("__pad.axes[1] = -1.0")  # stick full up, deadman not held: nothing
+        page.wait_for_timeout(300)
+        assert page.evaluate("quadteleop.input()")["deadman"] is False
+        page.evaluate("__pad.axes[1] = -0.05; __pad.buttons[5] = {pressed: true, value: 1}")
+        page.wait_for_timeout(200)
+        inp = page.evaluate("quadteleop.input()")
+        assert inp["source"] == "gamepad" and inp["v"] == 0  # inside the deadzone
+        x0 = x_of(probe.status())
+        page.evaluate("__pad.axes[1] = -1.0")
+        probe.wait_for(lambda s: x_of(s) > x0 + 0.1, timeout_s=15, what="the pad to walk forward")
+        assert page.evaluate("quadteleop.input()")["v"] > 0.95
+        page.evaluate("window.__padPlugged = false")  # unplugged while held
+        assert_stopped(probe, "the robot to stop after the pad disconnected")
+        assert page.evaluate("quadteleop.input()")["deadman"] is False
+    finally:
+        ctx.close()
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_reconnects_with_backoff_and_reloads_the_viser_view(tmp_path, browser):
+    srv = LiveServer(tmp_path / "srv", "--filter", "learned")
+    srv.start()
+    try:
+        ctx, page, log = open_dashboard(browser, srv.url)
+        wait_viser_canvas(page)
+        loads = page.evaluate("quadteleop.counts().viserLoads")
+        srv.kill()  # kill -9: the socket drops without a close frame
+        page.locator("#bn-link").wait_for(state="visible", timeout=10_000)
+        page.wait_for_function("quadteleop.connection().attempt >= 2", timeout=20_000)
+        assert "retry in" in page.locator("#st-conn").inner_text()
+        srv.start()  # the same ports again
+        page.wait_for_function("quadteleop.counts().welcomes >= 2", timeout=30_000)
+        page.locator("#bn-link").wait_for(state="hidden", timeout=10_000)
+        assert page.evaluate("quadteleop.counts().viserLoads") > loads
+        wait_viser_canvas(page)
+        assert page.locator("#st-conn").inner_text() == "connected"
+        ctx.close()
+    finally:
+        srv.stop()
+
+
+@pytest.mark.e2e
+def test_a_token_reaches_the_socket_and_the_rest_calls(tmp_path, browser):
+    srv = LiveServer(tmp_path / "srv", "--filter", "learned", token="e2e-secret", viser=False)
+    srv.start()
+    try:
+        assert httpx.get(srv.url + "/api/status").status_code == 401
+        ctx = browser.new_context()
+        page = ctx.new_page()
+        log = PageLog(page)
+        page.goto(srv.url + "/?token=e2e-secret")
+        page.wait_for_function("window.quadteleop && quadteleop.counts().state > 5",
+                               timeout=30_000)
+        take_control(page)
+        page.click("#tab-models")  # GET /api/models with the bearer header
+        page.wait_for_function("document.querySelectorAll('#models-list li').length >= 1",
+                               timeout=10_000)
+        assert page.locator("#models-msg").inner_text() == ""
+        assert log.errors == [], log.errors
+        ctx.close()
+    finally:
+        srv.stop()
+
+
+@pytest.mark.e2e
+def test_banners_follow_the_safety_state(server, browser, probe):
+    """Watchdog, fall and lost-link banners from states fed through the page's handler (the
+    sim cannot be made to fall or lose its link on cue); the e-stop one is driven for real above."""
+    ctx, page, log = open_dashboard(browser, server.url)
+    try:
+        page.evaluate("quadteleop.test.stop()")
+        tmpl = json.dumps(page.evaluate("quadteleop.state()"))
+        feed = """([tmpl, patch]) => {
+            const s = JSON.parse(tmpl); s.t += 1 + Math.random();
+            s.driver = quadteleop.clientId(); s.role = "driver";
+            Object.assign(s.safety, patch.safety ?? {}); Object.assign(s.robot, patch.robot ?? {});
+            quadteleop.test.feed(JSON.stringify(s));
+        }"""
+        ids = ("#bn-watchdog", "#bn-fall", "#bn-link", "#bn-estop")
+
+        def shown() -> set[str]:
+            page.wait_for_timeout(100)  # one animation frame renders the fed state
+            return {i for i in ids if page.locator(i).is_visible()}
+
+        # the page's own socket is closed now: the lost-link banner says so
+        page.locator("#bn-link").wait_for(state="visible", timeout=5000)
+        assert "server" in page.locator("#bn-link-reason").inner_text()
+        page.evaluate("quadteleop.test.connected(true)")
+        page.evaluate(feed, [tmpl, {"safety": {"watchdog": True, "deadman": False}}])
+        assert shown() == set()  # idle: the watchdog always counts, no banner
+        page.evaluate(feed, [tmpl, {"safety": {"watchdog": True, "deadman": True}}])
+        assert shown() == {"#bn-watchdog"}  # the stream stopped under a held deadman
+        page.evaluate(feed, [tmpl, {"safety": {"watchdog": False}, "robot": {"fell": True}}])
+        assert shown() == {"#bn-fall"} and page.locator("#btn-reset").is_visible()
+        page.evaluate(feed, [tmpl, {"safety": {"link": {"ok": False, "reason": "no packets"}},
+                                    "robot": {"fell": False}}])
+        assert shown() == {"#bn-link"}
+        assert "robot: no packets" in page.locator("#bn-link-reason").inner_text()
+        assert log.errors == [], log.errors
+    finally:
+        ctx.close()
+
+
+@pytest.mark.e2e
+def test_take_over_shows_who_drives_on_both_pages(server, browser, probe):
+    ctx1, one, log1 = open_dashboard(browser, server.url)
+    ctx2, two, log2 = open_dashboard(browser, server.url)
+    try:
+        take_control(one)
+        cid = one.evaluate("quadteleop.clientId()")
+        two.wait_for_function(f"document.getElementById('st-driver').textContent === {cid!r}")
+        assert two.locator("#st-role").inner_text() == "VIEWER"
+        assert two.locator("#btn-take").inner_text() == "Take over"
+        two.click("#btn-take")  # forced: the first page is told
+        two.wait_for_function("quadteleop.role() === 'driver'")
+        one.wait_for_function("quadteleop.role() === 'viewer'")
+        assert one.locator("#st-role").inner_text() == "VIEWER"
+        one.locator("#bn-toast").wait_for(state="visible")
+        assert "Driver" in one.locator("#bn-toast").inner_text()
+        assert log1.errors == [] and log2.errors == [], (log1.errors, log2.errors)
+    finally:
+        ctx1.close()
+        ctx2.close()

@@ -3,7 +3,7 @@
 
 import { Api } from "./api.js";
 import { Connection, wsUrl } from "./connection.js";
-import { $, say, setText, show } from "./dom.js";
+import { $, setText, show } from "./dom.js";
 import { Gamepad } from "./input/gamepad.js";
 import { Joystick } from "./input/joystick.js";
 import { Keyboard } from "./input/keyboard.js";
@@ -125,7 +125,6 @@ function frame(now) {
 }
 requestAnimationFrame(frame);
 conn.connect();
-say($("rec-msg"), "Take control first. A guided take counts down, then shows the target.");
 
 // -- the test hook: read-only views of what the page holds (plus feed/stop with ?testhook=1)
 const hook = {
@@ -150,6 +149,8 @@ if (params.has("testhook")) {
     /** Close the socket for good (so fed messages are the only ones). */
     stop: () => conn.stop(),
     showViser: (on) => viser.setShown(on),
+    /** Pretend the (stopped) socket is open, so that fed states render as if live. */
+    connected: (on) => status.setConnection({...status.conn, state: on ? "open" : "closed"}),
   };
 }
 window.quadteleop = Object.freeze(hook);

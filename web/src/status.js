@@ -7,7 +7,7 @@ export class StatusView {
   constructor() {
     this.e = {};
     for (const id of ["st-conn", "st-latency", "st-loop", "st-role", "st-driver", "st-filter",
-      "st-model", "st-rec", "st-rec-time", "st-job", "st-job-pct", "bn-estop", "bn-estop-reason",
+      "st-model", "st-rec", "st-rec-time", "st-replay", "st-replay-what", "st-job", "st-job-pct", "bn-estop", "bn-estop-reason",
       "bn-fall", "bn-watchdog", "bn-link", "bn-link-reason", "num-in-v", "num-in-r", "num-raw-v",
       "num-raw-r", "num-filt-v", "num-filt-r", "num-source", "num-speed", "num-yawrate",
       "btn-take", "sel-filter", "drive-hint", "drive-reason", "gamepad-state"]) {
@@ -44,6 +44,9 @@ export class StatusView {
     const rec = s?.recording ?? null;
     show(e["st-rec"], !!rec);
     if (rec) setText(e["st-rec-time"], `${fmt(rec.elapsed_s, 1)} s ${rec.role ?? ""}`);
+    const rp = s?.replay ?? null;
+    show(e["st-replay"], !!rp);
+    if (rp) setText(e["st-replay-what"], `${rp.label ?? ""} ${Math.round(100 * (rp.i ?? 0) / (rp.n || 1))} %`);
     const job = s?.job ?? null;
     const running = !!job && (job.state === undefined || job.state === "running");
     show(e["st-job"], running);
@@ -83,8 +86,9 @@ export class StatusView {
     else setText(take, "Take control");
     take.dataset.mode = role === "driver" ? "release" : driver ? "force" : "take";
     e["sel-filter"].disabled = role !== "driver";
-    // why the robot does not move (deadman released, re-arm, watchdog, …), for the driver
-    setText(e["drive-reason"], role === "driver" && safety.reason && safety.reason !== "deadman released"
+    // why the robot does not move although the stick is held (re-arm, e-stop, …)
+    // (only while this page holds a deadman: idle, the gate always has a reason)
+    setText(e["drive-reason"], role === "driver" && input.deadman && safety.reason
       ? safety.reason : "");
     const hint = role === "driver"
       ? "You drive. Hold the stick, WASD / arrows, or the gamepad's RB. Space = e-stop."

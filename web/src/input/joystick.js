@@ -9,7 +9,7 @@ import nipplejs from "/vendor/nipplejs.js";
 export class Joystick {
   /** @param {HTMLElement} zone the stick's area (position: relative) @param {number} [size] px */
   constructor(zone, size) {
-    size = size ?? (Math.round(0.8 * Math.min(zone.clientWidth, zone.clientHeight)) || 140);
+    size = size ?? (Math.round(0.62 * Math.min(zone.clientWidth, zone.clientHeight)) || 140);
     this.zone = zone;
     this.v = 0;
     this.r = 0;
