@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "quadteleop.filter.cli",
     "quadteleop.evaluation.cli",
     "quadteleop.app.cli",
+    "quadteleop.app.teach_cli",
     "quadteleop.bridge.cli",
 )
 
