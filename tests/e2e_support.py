@@ -57,9 +57,12 @@ class PageLog:
             self.errors.append(f"console.error: {msg.text} @ {msg.location.get('url', '')}")
 
     def _failed(self, req: Any) -> None:
-        # the iframe is emptied (about:blank) on purpose when the 3-D view is hidden or reloaded
-        if not req.url.startswith(("about:", "data:")):
-            self.errors.append(f"request failed: {req.url} ({req.failure})")
+        # the iframe's page load is cancelled on purpose when the 3-D view is hidden or reloaded
+        if req.url.startswith(("about:", "data:")):
+            return
+        if req.resource_type == "document" and "ERR_ABORTED" in str(req.failure):
+            return
+        self.errors.append(f"request failed: {req.url} ({req.failure})")
 
     def _request(self, req: Any) -> None:
         url = req.url

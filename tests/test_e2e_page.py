@@ -160,7 +160,7 @@ def test_mouse_drag_drives_forward_release_stops_space_estops(server, browser, p
         st = probe.status()
         assert st["safety"]["watchdog"] is False and x_of(st) > x0 + 0.2
         gaps = page.evaluate("quadteleop.inputGaps()")
-        assert percentile(gaps["recent"], 0.5) <= 20.0, gaps
+        assert 10.0 <= percentile(gaps["recent"], 0.5) <= 20.0, gaps  # 50-100 Hz
         page.mouse.up()
         assert_stopped(probe, "the robot to stop after the stick was released")
 
@@ -626,7 +626,8 @@ def test_banners_follow_the_safety_state(server, browser, probe):
         ids = ("#bn-watchdog", "#bn-fall", "#bn-link", "#bn-estop")
 
         def shown() -> set[str]:
-            page.wait_for_timeout(100)  # one animation frame renders the fed state
+            # the page renders on animation frames: after two, the fed state is on screen
+            page.evaluate("new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
             return {i for i in ids if page.locator(i).is_visible()}
 
         # the page's own socket is closed now: the lost-link banner says so

@@ -110,6 +110,11 @@ setupTabs({
   "tab-models": () => models.refresh(),
 });
 
+// Esc stops a take (LeRobot's key for it); the Stop button does the same
+window.addEventListener("keydown", (ev) => {
+  if (ev.key === "Escape" && model.state?.recording) record.stop();
+});
+
 // -- one loop per animation frame: plots, status, panels
 const frames = new Recent(1200);
 let lastFrame = 0;
