@@ -323,14 +323,14 @@ def test_screenshot_of_the_dashboard_while_driving(server, browser, probe):
         wait_viser_canvas(page)
         take_control(page)
         assert page.evaluate("quadteleop.state().filter.mode") == "learned"
-        drag_stick(page, dy_px=-50, dx_px=25)
-        page.wait_for_timeout(2500)
-        drag_x = page.locator("#stick").bounding_box()
-        cx, cy = drag_x["x"] + drag_x["width"] / 2, drag_x["y"] + drag_x["height"] / 2
-        page.mouse.move(cx + 5, cy - 200, steps=4)  # a step to full speed: raw and filtered part
+        drag_stick(page, dy_px=-15, dx_px=-30)  # slow, turning left: (v, r) ~ (0.25, -0.5)
+        page.wait_for_timeout(3000)
+        box = page.locator("#stick").bounding_box()
+        cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        page.mouse.move(cx + 40, cy - 200, steps=2)  # a step to full speed turning right
         probe.wait_for(lambda s: s["robot"]["forward_speed"] > 0.1, timeout_s=10,
                        what="walking for the screenshot")
-        page.wait_for_timeout(1500)
+        page.wait_for_timeout(2000)
         SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
         page.screenshot(path=str(SCREENSHOT), full_page=True)
         page.mouse.up()
