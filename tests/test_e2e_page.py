@@ -12,6 +12,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -35,7 +36,9 @@ from e2e_support import (
 from live import LiveServer
 
 REPO = Path(__file__).resolve().parents[1]
-SCREENSHOT = REPO / "docs" / "img" / "dashboard.png"
+#: the README's screenshot: written there only when QUADTELEOP_SCREENSHOT=1 (so that `make test`
+#: leaves the git tree clean); otherwise under the test's temp dir
+README_SCREENSHOT = REPO / "docs" / "img" / "dashboard.png"
 
 
 @pytest.fixture(scope="module")
@@ -317,7 +320,9 @@ def test_memory_after_30000_state_messages(server, browser, probe):
 
 
 @pytest.mark.e2e
-def test_screenshot_of_the_dashboard_while_driving(server, browser, probe):
+def test_screenshot_of_the_dashboard_while_driving(server, browser, probe, tmp_path):
+    SCREENSHOT = (README_SCREENSHOT if os.environ.get("QUADTELEOP_SCREENSHOT") == "1"
+                  else tmp_path / "dashboard.png")
     ctx, page, log = open_dashboard(browser, server.url, viewport=(1440, 900))
     try:
         wait_viser_canvas(page)

@@ -198,9 +198,11 @@ class _Loop:
             _, commands, label, mode = msg
             if self.gate.estop:
                 return
+            before = self.filter.mode
             if mode and mode != self.filter.mode:
                 self.filter.request(mode)
-            self.replay = {"label": label, "commands": commands, "i": 0, "n": len(commands)}
+            self.replay = {"label": label, "commands": commands, "i": 0, "n": len(commands),
+                           "restore": before}
             self.gate.set_driver(True)
             self.event("replay", f"start {label}")
         elif kind == "replay_stop":
@@ -211,7 +213,10 @@ class _Loop:
 
     def _stop_replay(self, why: str) -> None:
         label = self.replay["label"] if self.replay else None
+        restore = self.replay.get("restore") if self.replay else None
         self.replay = None
+        if restore and restore != self.filter.mode:  # the live filter as before the replay
+            self.filter.request(restore)
         self.gate.set_driver(self.driver is not None)
         self.event("replay_done", why, label=label)
 
