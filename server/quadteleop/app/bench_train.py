@@ -27,6 +27,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import os
 import shutil
 import tempfile
 import time
@@ -115,8 +116,12 @@ def _window(srv: LiveServer, until) -> tuple[dict, object]:
 
 
 def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
-                max_epochs: int | None = None, timeout_s: float = 1800.0) -> dict:
-    """Run the benchmark (see the module docstring); returns a JSON-able dict."""
+                max_epochs: int | None = None, timeout_s: float = 1800.0,
+                loop_nice: int | None = None, env: dict | None = None) -> dict:
+    """Run the benchmark (see the module docstring); returns a JSON-able dict.
+
+    ``loop_nice``: an experiment, set the loop process's nice value (negative needs root);
+    ``env``: extra environment variables of the server (and so of its job process)."""
     from quadteleop.demos.formats import collect_pair_files
     from quadteleop.filter.train import train_filter
 
@@ -131,8 +136,11 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data"
         ids = seed_pairs(data / "pairs", seeded)
-        with LiveServer(data, *([] if viser else ["--no-viser"])) as srv:
+        with LiveServer(data, *([] if viser else ["--no-viser"]), env=env) as srv:
             time.sleep(2.0)
+            status = httpx.get(srv.url + "/api/status", timeout=10).json()
+            if loop_nice is not None and status.get("loop_pid"):
+                os.setpriority(os.PRIO_PROCESS, int(status["loop_pid"]), loop_nice)
             baseline, _ = _window(srv, lambda s: True if s >= baseline_s else None)
             job_box: dict = {}
 
@@ -159,6 +167,7 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
     ok = (training["p99_period_error_ms"] <= 1.0 and training["late_5ms"] == 0)
     return {
         "benchmark": "serve-train", "pairs": [f.name for f in files], "viser": viser,
+        "loop_nice": loop_nice, "env": env or {}, "loadavg_1min_end": round(os.getloadavg()[0], 2),
         "baseline_driving": baseline, "training": training,
         "job": {"state": rec["state"], "version": rec.get("version"),
                 "epochs": card.get("epochs_run"), "best_epoch": card.get("best_epoch"),

@@ -93,7 +93,10 @@ def split_pairs(user: list[tuple[str, Path]], include_synthetic: bool,
 
 
 def _limit_resources(nice: int) -> None:
-    """Yield to the loop: nice, one torch thread, CPU 1 when there are two or more."""
+    """Yield to the loop: nice, one torch thread, CPU 1 when there are two or more.
+
+    (``SCHED_IDLE`` was measured too: on a shared 2-core machine it made training 4x slower
+    and did not lower the loop's period error; docs/recording.md.)"""
     try:
         os.nice(nice)
     except OSError:
