@@ -345,3 +345,40 @@ def test_kill_9_during_a_take_and_a_job_then_restart(tmp_path: Path) -> None:
         models = httpx.get(srv2.url + "/api/models").json()
         assert [v["version"] for v in models["versions"]] == ["default"]
         assert list((data / "models").rglob("*.pt")) == []
+
+
+def test_replay_plays_a_take_and_an_estop_stops_it(server: LiveServer) -> None:
+    async def go() -> None:
+        async with Human(server.ws_url) as h, api(server) as rest:
+            await h.take()
+            await h.reset_robot()
+            rest.headers["X-Client-Id"] = h.client_id
+            h.script = lambda t: (0.4 + 0.3 * math.sin(3 * t), -0.2)
+            await h.start_streaming()
+            tid = (await rest.post("/api/takes/start",
+                                   json={"role": "novice", "label": "to replay"})).json()["id"]
+            await asyncio.sleep(3.0)
+            await rest.post("/api/takes/stop")
+            h._streamer.cancel()
+            await h.input(0.0, 0.0, False)
+            bad = await rest.post("/api/replay", json={"take": tid, "filter": "fast"})
+            assert bad.status_code == 422
+            viewer = await rest.post("/api/replay", json={"take": tid, "filter": "off"},
+                                     headers={"X-Client-Id": "someone-else"})
+            assert viewer.status_code == 403
+            r = await rest.post("/api/replay", json={"take": tid, "filter": "off"})
+            assert r.status_code == 200, r.text
+            n = len(h.states)
+            st = await h.wait_for(lambda s: s.get("replay") and s["replay"]["i"] > 100, 5, n)
+            assert st["replay"]["label"] == tid and st["filter"]["mode"] == "off"
+            assert abs(st["raw"]["r"] + 0.2) < 1e-6 and st["raw"]["v"] > 0.05
+            await h.control("estop")
+            st = await h.wait_for(lambda s: s["safety"]["estop"], 2, len(h.states))
+            after = await h.wait_for(lambda s: True, 2, len(h.states))
+            assert after["replay"] is None and after["raw"]["v"] == 0.0
+            r = await rest.post("/api/replay", json={"take": tid, "filter": "off"})
+            assert r.status_code == 409 and "e-stop" in r.text
+            await h.control("clear")
+            await rest.post("/api/filter", json={"mode": "learned"})
+
+    asyncio.run(go())
