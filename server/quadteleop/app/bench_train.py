@@ -115,13 +115,25 @@ def _window(srv: LiveServer, until) -> tuple[dict, object]:
     return asyncio.run(go())
 
 
+def _pin_threads(pid: int, cpus: set[int]) -> None:
+    """Set the CPU affinity of every thread of a process (Linux; best effort)."""
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            os.sched_setaffinity(int(tid), cpus)
+        except OSError:
+            pass
+
+
 def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
                 max_epochs: int | None = None, timeout_s: float = 1800.0,
-                loop_nice: int | None = None, env: dict | None = None) -> dict:
+                loop_nice: int | None = None, env: dict | None = None,
+                pin_web: bool = False) -> dict:
     """Run the benchmark (see the module docstring); returns a JSON-able dict.
 
     ``loop_nice``: an experiment, set the loop process's nice value (negative needs root);
-    ``env``: extra environment variables of the server (and so of its job process)."""
+    ``env``: extra environment variables of the server (and so of its job process);
+    ``pin_web``: an experiment, pin every thread of the web process (and this client) to the
+    last CPU, leaving CPU 0 to the loop."""
     from quadteleop.demos.formats import collect_pair_files
     from quadteleop.filter.train import train_filter
 
@@ -141,6 +153,9 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
             status = httpx.get(srv.url + "/api/status", timeout=10).json()
             if loop_nice is not None and status.get("loop_pid"):
                 os.setpriority(os.PRIO_PROCESS, int(status["loop_pid"]), loop_nice)
+            if pin_web:
+                _pin_threads(srv.proc.pid, {max(os.sched_getaffinity(0))})
+                _pin_threads(os.getpid(), {max(os.sched_getaffinity(0))})
             baseline, _ = _window(srv, lambda s: True if s >= baseline_s else None)
             job_box: dict = {}
 
@@ -153,6 +168,11 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
                     job_box["id"], job_box["t0"] = r.json()["job"], time.monotonic()
                     return None
                 rec = httpx.get(f"{srv.url}/api/train/{job_box['id']}", timeout=10).json()
+                loop = httpx.get(srv.url + "/api/status", timeout=10).json()["loop"]
+                by_phase = job_box.setdefault("late_by_phase", {})
+                late = loop["late_5ms"] - job_box.get("late_seen", 0)
+                job_box["late_seen"] = loop["late_5ms"]
+                by_phase[rec["phase"]] = by_phase.get(rec["phase"], 0) + late
                 if rec["state"] != "running" or seconds > timeout_s:
                     job_box["wall_s"] = time.monotonic() - job_box["t0"]
                     return rec
@@ -167,7 +187,7 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
     ok = (training["p99_period_error_ms"] <= 1.0 and training["late_5ms"] == 0)
     return {
         "benchmark": "serve-train", "pairs": [f.name for f in files], "viser": viser,
-        "loop_nice": loop_nice, "env": env or {}, "loadavg_1min_end": round(os.getloadavg()[0], 2),
+        "loop_nice": loop_nice, "env": env or {}, "pin_web": pin_web, "loadavg_1min_end": round(os.getloadavg()[0], 2),
         "baseline_driving": baseline, "training": training,
         "job": {"state": rec["state"], "version": rec.get("version"),
                 "epochs": card.get("epochs_run"), "best_epoch": card.get("best_epoch"),
@@ -175,6 +195,7 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
                 "trained_on": [Path(p["file"]).name for p in card.get("pairs", [])],
                 "held_out": [p["id"] for p in card.get("held_out", [])],
                 "job_wall_s": round(job_box.get("wall_s", float("nan")), 1),
+                "late_5ms_by_phase": job_box.get("late_by_phase"),
                 "val_mse": card.get("val_mse"), "tiny_suite": card.get("tiny_suite")},
         "retrain_without_loop": {"seconds": round(retrain_alone_s, 1),
                                  "epochs": len(alone.train_losses),

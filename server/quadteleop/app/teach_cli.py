@@ -17,6 +17,8 @@ def register_bench(bench: argparse._SubParsersAction) -> None:
     p.add_argument("--max-epochs", type=int, default=None,
                    help="epoch budget (default: the library's stopping rule, at most 100)")
     p.add_argument("--no-viser", action="store_true", help="run the server without viser")
+    p.add_argument("--pin-web", action="store_true",
+                   help="experiment: pin the web process to the last CPU (CPU 0: the loop only)")
     p.add_argument("--loop-nice", type=int, default=None,
                    help="experiment: renice the loop process (negative needs root)")
     p.set_defaults(handler=_bench_serve_train)
@@ -29,6 +31,6 @@ def _bench_serve_train(args: argparse.Namespace) -> int:
 
     out = serve_train(n_pairs=args.n_pairs, baseline_s=args.baseline_seconds,
                       viser=not args.no_viser, max_epochs=args.max_epochs,
-                      loop_nice=args.loop_nice)
+                      loop_nice=args.loop_nice, pin_web=args.pin_web)
     print(json.dumps(out, indent=2))
     return 0 if out["target_met"] else 1
