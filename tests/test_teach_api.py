@@ -153,6 +153,11 @@ def test_whole_flow_guided_takes_pairs_retrain_activate(server: LiveServer) -> N
             running = [(t, s["job"]) for t, s in h.states[n0:]
                        if (s.get("job") or {}).get("state") == "running"]
             assert {j["phase"] for _, j in running} >= {"training", "evaluating"}
+            gaps = np.diff([t for t, _ in running])
+            assert gaps.max() < 1.0  # the job's progress reaches the client at 1 Hz or more
+            epochs = [j["epoch"] for _, j in running]
+            assert epochs == sorted(epochs) and max(epochs) == 3
+            assert all(j["eta_s"] is None or j["eta_s"] >= 0 for _, j in running)
             version = done["job"]["version"]
             card = (await rest.get(f"/api/models/{version}")).json()
             assert {p["id"] for p in card["pairs"]} == set(pairs.values())
