@@ -137,8 +137,21 @@ def _loop_window(srv: LiveServer, seconds: float, busy=None) -> dict:
     }
 
 
+def client_off_loop_cpu() -> None:
+    """Keep the benchmark's own clients off CPU 0 (the loop's), where a real deployment's
+    browsers would not be: they share the web process's CPU instead."""
+    n = os.cpu_count() or 1
+    if n >= 2:
+        try:
+            for tid in os.listdir("/proc/self/task"):
+                os.sched_setaffinity(int(tid), set(range(1, n)))
+        except OSError:
+            pass
+
+
 def serve_loop(seconds: float = 60.0, viewers: int = 10, baseline_s: float = 15.0) -> dict:
     """The loop's period error and the server's CPU: idle baseline, then driving + viewers."""
+    client_off_loop_cpu()
     with tempfile.TemporaryDirectory() as tmp, LiveServer(tmp) as srv:
         time.sleep(2.0)
         idle = _loop_window(srv, baseline_s)
@@ -166,6 +179,7 @@ def serve_loop(seconds: float = 60.0, viewers: int = 10, baseline_s: float = 15.
 
 def serve_latency(seconds: float = 30.0, viewers: int = 10) -> dict:
     """Input-to-echo round trip with one driver and N viewers, against ping/pong."""
+    client_off_loop_cpu()
     with tempfile.TemporaryDirectory() as tmp, LiveServer(tmp) as srv:
         time.sleep(2.0)
 

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import httpx
 
+from .bench import client_off_loop_cpu
 from .jobs import USER_HOLDOUT_MIN
 from .live import LiveServer
 from .settings import SYNTHETIC_DIR
@@ -89,7 +90,8 @@ def _stats(srv: LiveServer, seconds: float) -> dict:
             "p50_period_error_ms": st["since_start"]["p50_period_error_ms"],
             "p99_period_error_ms": st["since_start"]["p99_period_error_ms"],
             "max_period_error_ms": st["max_period_error_ms"],
-            "late_5ms": st["late_5ms"], "overruns": st["overruns"]}
+            "late_5ms": st["late_5ms"], "overruns": st["overruns"],
+            "work_max_ms": st.get("work_max_ms"), "gc_max_ms": st.get("gc_max_ms")}
 
 
 def _window(srv: LiveServer, until) -> tuple[dict, object]:
@@ -153,9 +155,9 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
             status = httpx.get(srv.url + "/api/status", timeout=10).json()
             if loop_nice is not None and status.get("loop_pid"):
                 os.setpriority(os.PRIO_PROCESS, int(status["loop_pid"]), loop_nice)
-            if pin_web:
+            if pin_web:  # (the server pins its web process itself, see app.loop)
                 _pin_threads(srv.proc.pid, {max(os.sched_getaffinity(0))})
-                _pin_threads(os.getpid(), {max(os.sched_getaffinity(0))})
+            client_off_loop_cpu()
             baseline, _ = _window(srv, lambda s: True if s >= baseline_s else None)
             job_box: dict = {}
 

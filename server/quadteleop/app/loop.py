@@ -75,11 +75,39 @@ def _make_backend(spec: str):
 
 
 def _pin(cpu: int) -> None:
+    """Pin this process to ``cpu`` on a machine with two or more CPUs (the loop owns CPU 0)."""
     import os
 
     try:
-        if len(os.sched_getaffinity(0)) >= 2:
+        if (os.cpu_count() or 1) >= 2:
             os.sched_setaffinity(0, {cpu})
+    except (AttributeError, OSError):
+        pass
+
+
+def _raise_priority(nice: int) -> int | None:
+    """Lower the loop's nice value (allowed to root or with CAP_SYS_NICE); else leave it."""
+    import os
+
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+        return nice
+    except (AttributeError, OSError):
+        return None
+
+
+def pin_web_process() -> None:
+    """Keep the web process (uvicorn, viser, the reader thread) off the loop's CPU: every
+    thread now, and those made later inherit it. The training job shares that CPU at nice 10."""
+    import os
+
+    n = os.cpu_count() or 1
+    if n < 2:
+        return
+    cpus = set(range(1, n))
+    try:
+        for tid in os.listdir("/proc/self/task"):
+            os.sched_setaffinity(int(tid), cpus)
     except (AttributeError, OSError):
         pass
 
@@ -305,10 +333,20 @@ class _Loop:
         }
 
     def warm_up(self, ticks: int = WARM_TICKS) -> None:
-        """A few unpaced ticks standing still (first network and physics calls are slow)."""
+        """A few unpaced ticks standing still (first network and physics calls are slow).
+
+        Then every object made so far (torch, onnxruntime, pybullet, the gait library: a
+        large heap) moves to the collector's permanent generation (``gc.freeze``), so that a
+        full collection walks only what the ticks allocate and cannot stall a tick.
+        """
+        import gc
+
         for _ in range(ticks):
             self.tick(time.monotonic())
         self.rows, self.events = [], []
+        gc.collect()
+        gc.freeze()
+        self.stats.watch_gc()
         self.stats.reset()
 
     def run(self) -> None:
@@ -348,6 +386,8 @@ def loop_main(cfg: dict, inq, outq, stop) -> None:
 
     sys.setswitchinterval(0.001)
     _pin(0)
+    if cfg.get("nice") is not None:
+        _raise_priority(cfg["nice"])
     logging.basicConfig(level=logging.INFO, format="loop: %(message)s")
     try:
         loop = _Loop(cfg, inq, outq, stop)
@@ -399,7 +439,8 @@ class LoopHandle:
     def _cfg(self) -> dict:
         return {"backend": self.settings.backend, "gait": self.settings.gait,
                 "filter_mode": self.settings.filter_mode, "watchdog_s": self.settings.watchdog_s,
-                "model_onnx": self._model_blob, "model_version": self.model_version}
+                "model_onnx": self._model_blob, "model_version": self.model_version,
+                "nice": self.settings.loop_nice}
 
     def start(self, timeout_s: float = 120.0) -> None:
         if self._model_blob is None:

@@ -26,7 +26,24 @@ class LoopStats:
     def __init__(self) -> None:
         self.reset()
 
+    def watch_gc(self) -> None:
+        """Time this process's garbage collections (the longest is in the summary)."""
+        import gc
+        import time
+
+        def cb(phase: str, info: dict) -> None:
+            if phase == "start":
+                self._gc_t0 = time.perf_counter()
+            elif self._gc_t0 is not None:
+                ms = (time.perf_counter() - self._gc_t0) * 1000.0
+                self.gc_max_ms = max(self.gc_max_ms, ms)
+                self._gc_t0 = None
+
+        self._gc_t0: float | None = None
+        gc.callbacks.append(cb)
+
     def reset(self) -> None:
+        self.gc_max_ms = 0.0
         self.ticks = 0
         self.overruns = 0
         self.late_5ms = 0
@@ -72,7 +89,8 @@ class LoopStats:
         if self._cached is not None:
             c = dict(self._cached)
             c.update(ticks=self.ticks, overruns=self.overruns, late_5ms=self.late_5ms,
-                     max_period_error_ms=round(self.max_ms, 3))
+                     max_period_error_ms=round(self.max_ms, 3),
+                     work_max_ms=round(self.work_max_ms, 3), gc_max_ms=round(self.gc_max_ms, 3))
             return c
         n = min(self.ticks, WINDOW_TICKS)
         if n >= 2:
@@ -93,6 +111,7 @@ class LoopStats:
             "resyncs": self.resyncs,
             "ticks": self.ticks,
             "work_max_ms": round(self.work_max_ms, 3),
+            "gc_max_ms": round(self.gc_max_ms, 3),
             "since_start": {"p50_period_error_ms": round(self._hist_pct(0.5), 3),
                             "p99_period_error_ms": round(self._hist_pct(0.99), 3)},
         }

@@ -22,7 +22,7 @@ from quadteleop import __version__
 from .auth import COOKIE, token_ok
 from .context import AppContext
 from .hub import Hub
-from .loop import LoopHandle
+from .loop import LoopHandle, pin_web_process
 from .settings import Settings
 
 log = logging.getLogger("quadteleop.app")
@@ -55,6 +55,8 @@ def create_app(settings: Settings) -> FastAPI:
             version, path = teach.initial_model(settings)
         ctx.loop = LoopHandle(settings, model_version=version, model_path=path)
         await asyncio.to_thread(ctx.loop.start)
+        if settings.pin_web:
+            pin_web_process()
         if scene_mod is not None:
             ctx.scene = scene_mod.RobotScene(host=settings.host, port=settings.viser_port,
                                              gait=settings.gait, rate_hz=settings.scene_hz)

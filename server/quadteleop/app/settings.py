@@ -72,6 +72,11 @@ class Settings:
     scene_hz: float = 30.0
     #: nice value for the training process (higher: yields to the loop)
     train_nice: int = 10
+    #: nice value the loop process asks for (negative: needs root or CAP_SYS_NICE; if it is
+    #: refused the loop runs at the normal priority). None leaves it alone.
+    loop_nice: int | None = -10
+    #: keep the web process off CPU 0, which the loop process is pinned to
+    pin_web: bool = True
 
     def check(self) -> None:
         """Raise :class:`SettingsError` for settings that are unsafe or make no sense."""
