@@ -333,19 +333,11 @@ class _Loop:
         }
 
     def warm_up(self, ticks: int = WARM_TICKS) -> None:
-        """A few unpaced ticks standing still (first network and physics calls are slow).
-
-        Then every object made so far (torch, onnxruntime, pybullet, the gait library: a
-        large heap) moves to the collector's permanent generation (``gc.freeze``), so that a
-        full collection walks only what the ticks allocate and cannot stall a tick.
-        """
-        import gc
-
+        """A few unpaced ticks standing still (first network and physics calls are slow);
+        the statistics (and the timing of garbage collections) start after them."""
         for _ in range(ticks):
             self.tick(time.monotonic())
         self.rows, self.events = [], []
-        gc.collect()
-        gc.freeze()
         self.stats.watch_gc()
         self.stats.reset()
 

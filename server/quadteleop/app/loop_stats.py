@@ -24,6 +24,7 @@ HIST_BINS = 10000  # 0 .. 100 ms
 
 class LoopStats:
     def __init__(self) -> None:
+        self._start = 0.0
         self.reset()
 
     def watch_gc(self) -> None:
@@ -53,7 +54,6 @@ class LoopStats:
         self._err = np.zeros(WINDOW_TICKS)
         self._starts = np.zeros(WINDOW_TICKS)
         self._hist = np.zeros(HIST_BINS, dtype=np.int64)
-        self._start = 0.0
         self._cached: dict | None = None
 
     def tick_start(self, now: float, error_s: float) -> None:
