@@ -29,8 +29,10 @@ run: install
 demo: install
 	$(VENV)/bin/quadteleop demo --loops 1
 
+# unit tests, plus every end-to-end test of the product (real server, real Chromium, real UDP
+# peers), the slow e2e flows included; the slow library checks and the benchmarks stay out
 test: install
-	$(PY) -m pytest -m "not slow and not benchmark"
+	$(PY) -m pytest -m "not benchmark and (e2e or not slow)"
 
 test-all: install
 	$(PY) -m pytest -m "slow or not slow"

@@ -276,6 +276,7 @@ def test_fuzzing_the_backends_socket(link):
 
 
 @pytest.mark.slow
+@pytest.mark.e2e
 def test_fuzzing_the_backends_socket_100k(link):
     fuzz_backend(*link, 100_000)
 

@@ -579,7 +579,11 @@ def test_reconnects_with_backoff_and_reloads_the_viser_view(tmp_path, browser):
         srv.kill()  # kill -9: the socket drops without a close frame
         page.locator("#bn-link").wait_for(state="visible", timeout=10_000)
         page.wait_for_function("quadteleop.connection().attempt >= 2", timeout=20_000)
-        assert "retry in" in page.locator("#st-conn").inner_text()
+        # between two attempts the status bar counts down to the next one (it reads
+        # "connecting…" while an attempt is under way)
+        page.wait_for_function(
+            "document.querySelector('#st-conn').textContent.includes('retry in')",
+            timeout=10_000)
         srv.start()  # the same ports again
         page.wait_for_function("quadteleop.counts().welcomes >= 2", timeout=30_000)
         page.locator("#bn-link").wait_for(state="hidden", timeout=10_000)
