@@ -36,8 +36,8 @@ def _cpu_seconds(pid: int) -> float:
         try:
             fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
             total += (int(fields[11]) + int(fields[12])) / tick
-            for child in Path(f"/proc/{p}/task/{p}/children").read_text().split():
-                todo.append(int(child))
+            for task in Path(f"/proc/{p}/task").iterdir():  # children of every thread
+                todo.extend(int(c) for c in (task / "children").read_text().split())
         except (OSError, IndexError, ValueError):
             continue
     return total
@@ -57,8 +57,11 @@ async def _viewer(url: str, stop: asyncio.Event, counts: list[int]) -> None:
         counts.append(n)
 
 
-async def _drive(url: str, seconds: float, latencies: list[float], pings: list[float]) -> int:
-    """Drive at 100 Hz for ``seconds``; collect input→echo and ping round trips (ms)."""
+async def _drive(url: str, seconds: float, latencies: list[float], pings: list[float],
+                 every: list[float] | None = None) -> int:
+    """Drive at 100 Hz for ``seconds``; collect round trips (ms): input → the state that echoes
+    it (``latencies``), every input → the first state that covers it (``every``), ping."""
+    every = [] if every is None else every
     import websockets
 
     async with websockets.connect(url, max_size=1 << 24) as ws:
@@ -78,11 +81,13 @@ async def _drive(url: str, seconds: float, latencies: list[float], pings: list[f
                 echo = msg.get("echo")
                 if echo and echo["seq"] > last_seen:
                     last_seen = echo["seq"]
-                    t_sent = sent.pop(echo["seq"], None)
-                    if t_sent is not None:
-                        latencies.append((time.monotonic() - t_sent) * 1000.0)
-                    for k in [k for k in sent if k < echo["seq"]]:
-                        sent.pop(k)
+                    now = time.monotonic()
+                    # the echoed input (what the page shows as latency) ...
+                    if echo["seq"] in sent:
+                        latencies.append((now - sent[echo["seq"]]) * 1000.0)
+                    # ... and every input this state covers (superseded ones included)
+                    for k in [k for k in sent if k <= echo["seq"]]:
+                        every.append((now - sent.pop(k)) * 1000.0)
                 if done.is_set():
                     return
 
@@ -190,13 +195,14 @@ def serve_latency(seconds: float = 30.0, viewers: int = 10) -> dict:
                      for _ in range(viewers)]
             lat: list[float] = []
             pings: list[float] = []
-            await _drive(srv.ws_url, seconds, lat, pings)
+            every: list[float] = []
+            await _drive(srv.ws_url, seconds, lat, pings, every)
             stop.set()
             await asyncio.gather(*tasks)
-            return lat, pings
+            return lat, pings, every
 
-        lat, pings = asyncio.run(go())
-    la, pa = np.asarray(lat), np.asarray(pings)
+        lat, pings, every = asyncio.run(go())
+    la, pa, ea = np.asarray(lat), np.asarray(pings), np.asarray(every)
 
     def pct(a: np.ndarray) -> dict:
         if a.size == 0:
@@ -206,5 +212,6 @@ def serve_latency(seconds: float = 30.0, viewers: int = 10) -> dict:
                 "max_ms": round(float(a.max()), 2)}
 
     return {"benchmark": "serve-latency", "viewers": viewers, "state_hz": 50,
-            "input_to_echo": pct(la), "ping_pong_baseline": pct(pa),
+            "input_to_echo": pct(la), "every_input_to_first_state_with_it": pct(ea),
+            "ping_pong_baseline": pct(pa),
             "target": "input-to-echo p99 <= 25 ms on loopback"}
