@@ -154,6 +154,37 @@ def client_off_loop_cpu() -> None:
             pass
 
 
+def machine_timer_baseline(seconds: float = 20.0, work_ms: float = 2.5) -> dict:
+    """What this machine does to a trivial 200 Hz loop: CPU 0, the loop's nice value, absolute
+    deadlines, ``work_ms`` of busy work per tick, nothing else. Ticks late > 5 ms here are the
+    machine's (a virtual CPU preempted by its host), not the server's."""
+    n = os.cpu_count() or 1
+    old = os.sched_getaffinity(0)
+    if n >= 2:
+        os.sched_setaffinity(0, {0})
+    try:
+        dt, errs, k = 0.005, [], 0
+        deadline = time.monotonic()
+        while k < int(seconds / dt):
+            now = time.monotonic()
+            if now < deadline:
+                time.sleep(deadline - now)
+            start = time.monotonic()
+            errs.append(start - deadline)
+            while time.monotonic() - start < work_ms / 1000.0:
+                pass
+            deadline += dt
+            k += 1
+    finally:
+        os.sched_setaffinity(0, old)
+    e = np.asarray(errs) * 1000.0
+    p50, p99 = np.percentile(e, [50, 99])
+    return {"seconds": seconds, "work_ms": work_ms, "p50_period_error_ms": round(float(p50), 3),
+            "p99_period_error_ms": round(float(p99), 3), "max_period_error_ms":
+            round(float(e.max()), 3), "late_5ms": int((e > 5.0).sum()),
+            "late_5ms_per_minute": round(float((e > 5.0).sum()) * 60.0 / seconds, 1)}
+
+
 def serve_loop(seconds: float = 60.0, viewers: int = 10, baseline_s: float = 15.0) -> dict:
     """The loop's period error and the server's CPU: idle baseline, then driving + viewers."""
     client_off_loop_cpu()
@@ -175,7 +206,9 @@ def serve_loop(seconds: float = 60.0, viewers: int = 10, baseline_s: float = 15.
 
         driving = _loop_window(srv, seconds, busy)
         scene = httpx.get(srv.url + "/api/scene", timeout=5).json().get("stats")
-    return {"benchmark": "serve-loop", "viewers": viewers, "idle_baseline": idle,
+    machine = machine_timer_baseline(baseline_s)
+    return {"benchmark": "serve-loop", "viewers": viewers, "machine_baseline": machine,
+            "idle_baseline": idle,
             "driving": driving, "scene": scene,
             "p99_ratio_driving_vs_idle": round(driving["p99_period_error_ms"]
                                                / max(idle["p99_period_error_ms"], 1e-3), 2),

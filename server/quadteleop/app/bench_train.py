@@ -35,7 +35,7 @@ from pathlib import Path
 
 import httpx
 
-from .bench import client_off_loop_cpu
+from .bench import client_off_loop_cpu, machine_timer_baseline
 from .jobs import USER_HOLDOUT_MIN
 from .live import LiveServer
 from .settings import SYNTHETIC_DIR
@@ -183,6 +183,7 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
             training, rec = _window(srv, job_done)
             card = (httpx.get(f"{srv.url}/api/models/{rec['version']}", timeout=10).json()
                     if rec.get("version") else {})
+    machine = machine_timer_baseline(baseline_s)
     t0 = time.perf_counter()
     alone = train_filter(files, arch="proposed", seed=0, threads=1)
     retrain_alone_s = time.perf_counter() - t0
@@ -190,7 +191,11 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
     return {
         "benchmark": "serve-train", "pairs": [f.name for f in files], "viser": viser,
         "loop_nice": loop_nice, "env": env or {}, "pin_web": pin_web, "loadavg_1min_end": round(os.getloadavg()[0], 2),
-        "baseline_driving": baseline, "training": training,
+        "machine_baseline": machine, "baseline_driving": baseline, "training": training,
+        "late_5ms_per_minute": {"machine_trivial_loop": machine["late_5ms_per_minute"],
+                                "server_while_training": round(
+                                    training["late_5ms"] * 60.0 / max(training["seconds"], 1e-9),
+                                    1)},
         "job": {"state": rec["state"], "version": rec.get("version"),
                 "epochs": card.get("epochs_run"), "best_epoch": card.get("best_epoch"),
                 "train_time_s": card.get("train_time_s"),
