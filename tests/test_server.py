@@ -313,3 +313,28 @@ def test_a_dead_loop_process_is_restarted_e_stopped(tmp_path):
             time.sleep(0.2)
         assert st["loop_restarts"] == 1 and st["loop_pid"] != pid
         assert st["safety"]["estop"], "a restarted loop must hold the robot until cleared"
+
+
+def test_the_loop_ends_when_the_web_process_is_killed(tmp_path):
+    """kill -9 of the web process alone: its loop process must not run on as an orphan."""
+    import os
+    import signal
+
+    with LiveServer(tmp_path, viser=False) as srv:
+        pid = status(srv)["loop_pid"]
+        os.kill(srv.proc.pid, signal.SIGKILL)
+        srv.proc.wait(10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                break
+            try:  # reap it if it is ours (it is the server's child, so normally not)
+                os.waitpid(pid, os.WNOHANG)
+            except ChildProcessError:
+                pass
+            time.sleep(0.05)
+        else:
+            os.kill(pid, signal.SIGKILL)
+            raise AssertionError("the loop process outlived its web process by 10 s")

@@ -13,6 +13,7 @@ on another. The web process's side is :class:`quadteleop.app.loop.LoopHandle`.
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import threading
 import time
@@ -29,6 +30,8 @@ ROW_FIELDS = ("t", "seq", "raw_v", "raw_r", "filt_v", "filt_r", "x", "y", "yaw",
               "forward_speed", "yaw_rate", "estop", "watchdog", "deadman", "fell")
 #: a deadline this far behind (s) is given up: the loop re-synchronises rather than bursting
 RESYNC_S = 0.1
+#: how often (ticks) the loop checks that the web process that started it is still there
+PARENT_CHECK_TICKS = 20
 #: unpaced ticks before the clock starts (standing; the statistics start after them)
 WARM_TICKS = 50
 
@@ -49,8 +52,6 @@ def _make_backend(spec: str):
 
 def _pin(cpu: int) -> None:
     """Pin this process to ``cpu`` on a machine with two or more CPUs (the loop owns CPU 0)."""
-    import os
-
     try:
         if (os.cpu_count() or 1) >= 2:
             os.sched_setaffinity(0, {cpu})
@@ -60,8 +61,6 @@ def _pin(cpu: int) -> None:
 
 def _raise_priority(nice: int) -> int | None:
     """Lower the loop's nice value (allowed to root or with CAP_SYS_NICE); else leave it."""
-    import os
-
     try:
         os.setpriority(os.PRIO_PROCESS, 0, nice)
         return nice
@@ -297,6 +296,7 @@ class _Loop:
         self.stats.reset()
 
     def run(self) -> None:
+        self._ppid = os.getppid()
         self.warm_up()
         clock = time.monotonic
         deadline = clock()
@@ -314,6 +314,11 @@ class _Loop:
                 self.event("error", f"tick: {exc}")
                 self.gate.trigger_estop("loop error")
             k += 1
+            if k % PARENT_CHECK_TICKS == 0 and os.getppid() != self._ppid:
+                # the web process died (kill -9, a crash): nobody can stop or watch this loop,
+                # so it ends; a bridged robot's own watchdog then holds it standing
+                log.error("the web process is gone: the control loop stops")
+                break
             if k % BATCH_TICKS == 0:
                 batch = {"state": self.snapshot(), "rows": self.rows, "events": self.events}
                 self.rows, self.events = [], []
