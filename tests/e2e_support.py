@@ -60,6 +60,10 @@ class PageLog:
         # the iframe's page load is cancelled on purpose when the 3-D view is hidden or reloaded
         if req.url.startswith(("about:", "data:")):
             return
+        # an in-memory object URL whose read was cancelled (seen once in 3 runs, from no code
+        # of the page's): nothing left the browser
+        if req.url.startswith("blob:") and "ERR_ABORTED" in str(req.failure):
+            return
         if req.resource_type == "document" and "ERR_ABORTED" in str(req.failure):
             return
         self.errors.append(f"request failed: {req.url} ({req.failure})")
