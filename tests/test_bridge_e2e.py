@@ -20,6 +20,7 @@ import warnings
 import numpy as np
 import pytest
 
+from bridge_fuzz import fuzz_packet
 from quadteleop.bridge.bench import (
     FakeRobotProcess,
     drive,
@@ -285,19 +286,7 @@ def test_fuzzing_the_fake_robot():
                 time.sleep(0.001)
             t0 = time.perf_counter()
             for i in range(n):
-                kind = i % 4
-                if kind == 0:
-                    data = rng.randbytes(rng.randrange(0, 200))
-                elif kind == 1:
-                    data = rng.choice(valid)[: rng.randrange(0, 88)]
-                elif kind == 2:
-                    data = rng.choice(valid)
-                else:
-                    b = bytearray(rng.choice(valid))
-                    for _ in range(rng.randrange(1, 4)):
-                        bit = rng.randrange(8 * len(b))
-                        b[bit // 8] ^= 1 << (bit % 8)
-                    data = bytes(b)
+                data = fuzz_packet(rng, valid, i, 200, 88)
                 s.sendto(data, addr)
                 if i % 100 == 99:  # wait while the robot's receive queue is filling up
                     while udp_socket_queue(fr.port)[0] > 64 * 1024:

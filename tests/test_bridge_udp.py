@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from bridge_fuzz import fuzz_packet
 from quadteleop.bridge.link import now_us
 from quadteleop.bridge.protocol import (
     CMD_STAND,
@@ -240,19 +241,7 @@ def fuzz_backend(peer: Peer, backend: UdpBackend, n: int) -> None:
     t0 = time.perf_counter()
     try:
         for i in range(n):
-            kind = i % 4
-            if kind == 0:
-                data = rng.randbytes(rng.randrange(0, 400))
-            elif kind == 1:
-                data = rng.choice(valid)[: rng.randrange(0, 276)]
-            elif kind == 2:
-                data = rng.choice(valid)  # a replay
-            else:
-                b = bytearray(rng.choice(valid))
-                for _ in range(rng.randrange(1, 4)):
-                    bit = rng.randrange(8 * len(b))
-                    b[bit // 8] ^= 1 << (bit % 8)
-                data = bytes(b)
+            data = fuzz_packet(rng, valid, i, 400, 276)
             (other if i % 50 == 0 else peer.sock).sendto(data, backend.local_address)
             if i % 100 == 99:  # keep within the socket's buffer: the backend reads each tick
                 backend.step()
