@@ -142,6 +142,14 @@ def _loop_window(srv: LiveServer, seconds: float, busy=None) -> dict:
     }
 
 
+async def _wait_mode_after(srv: LiveServer, delay_s: float) -> str | None:
+    """The loop's wait mode (spin or sleep) ``delay_s`` into a window."""
+    await asyncio.sleep(delay_s)
+    async with httpx.AsyncClient(timeout=5) as c:
+        r = await c.get(srv.url + "/api/status", headers=srv.headers())
+        return r.json()["loop"].get("wait")
+
+
 def client_off_loop_cpu() -> None:
     """Keep the benchmark's own clients off CPU 0 (the loop's), where a real deployment's
     browsers would not be: they share the web process's CPU instead."""
@@ -191,6 +199,8 @@ def serve_loop(seconds: float = 60.0, viewers: int = 10, baseline_s: float = 15.
     with tempfile.TemporaryDirectory() as tmp, LiveServer(tmp) as srv:
         time.sleep(2.0)
         idle = _loop_window(srv, baseline_s)
+        idle["extra"] = {"loop_wait": httpx.get(srv.url + "/api/status", timeout=5)
+                         .json()["loop"].get("wait")}
 
         async def busy(sec: float) -> dict:
             stop = asyncio.Event()
@@ -198,10 +208,11 @@ def serve_loop(seconds: float = 60.0, viewers: int = 10, baseline_s: float = 15.
             tasks = [asyncio.create_task(_viewer(srv.ws_url, stop, counts))
                      for _ in range(viewers)]
             lat: list[float] = []
+            wait = asyncio.create_task(_wait_mode_after(srv, 2.0))
             sent = await _drive(srv.ws_url, sec, lat, [])
             stop.set()
             await asyncio.gather(*tasks)
-            return {"inputs_sent": sent, "viewer_messages_per_s":
+            return {"inputs_sent": sent, "loop_wait": await wait, "viewer_messages_per_s":
                     round(float(np.mean(counts)) / sec, 1) if counts else 0.0}
 
         driving = _loop_window(srv, seconds, busy)

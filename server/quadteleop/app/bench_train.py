@@ -36,6 +36,7 @@ from pathlib import Path
 import httpx
 
 from .bench import client_off_loop_cpu, machine_timer_baseline
+from .bench_probe import StallProbe, attribute
 from .jobs import USER_HOLDOUT_MIN
 from .live import LiveServer
 from .settings import SYNTHETIC_DIR
@@ -91,7 +92,8 @@ def _stats(srv: LiveServer, seconds: float) -> dict:
             "p99_period_error_ms": st["since_start"]["p99_period_error_ms"],
             "max_period_error_ms": st["max_period_error_ms"],
             "late_5ms": st["late_5ms"], "overruns": st["overruns"],
-            "work_max_ms": st.get("work_max_ms"), "gc_max_ms": st.get("gc_max_ms")}
+            "work_max_ms": st.get("work_max_ms"), "gc_max_ms": st.get("gc_max_ms"),
+            "late_recent": st.get("late_recent", []), "wait": st.get("wait")}
 
 
 def _window(srv: LiveServer, until) -> tuple[dict, object]:
@@ -129,13 +131,13 @@ def _pin_threads(pid: int, cpus: set[int]) -> None:
 def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
                 max_epochs: int | None = None, timeout_s: float = 1800.0,
                 loop_nice: int | None = None, env: dict | None = None,
-                pin_web: bool = False) -> dict:
+                pin_web: bool = False, loop_wait: str = "auto") -> dict:
     """Run the benchmark (see the module docstring); returns a JSON-able dict.
 
     ``loop_nice``: an experiment, set the loop process's nice value (negative needs root);
     ``env``: extra environment variables of the server (and so of its job process);
     ``pin_web``: an experiment, pin every thread of the web process (and this client) to the
-    last CPU, leaving CPU 0 to the loop."""
+    last CPU, leaving CPU 0 to the loop; ``loop_wait``: the server's ``--loop-wait``."""
     from quadteleop.demos.formats import collect_pair_files
     from quadteleop.filter.train import train_filter
 
@@ -150,7 +152,8 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data"
         ids = seed_pairs(data / "pairs", seeded)
-        with LiveServer(data, *([] if viser else ["--no-viser"]), env=env) as srv:
+        args = ["--loop-wait", loop_wait, *([] if viser else ["--no-viser"])]
+        with LiveServer(data, *args, env=env) as srv:
             time.sleep(2.0)
             status = httpx.get(srv.url + "/api/status", timeout=10).json()
             if loop_nice is not None and status.get("loop_pid"):
@@ -158,6 +161,7 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
             if pin_web:  # (the server pins its web process itself, see app.loop)
                 _pin_threads(srv.proc.pid, {max(os.sched_getaffinity(0))})
             client_off_loop_cpu()
+            probe = StallProbe(int(status["loop_pid"])).start() if status.get("loop_pid") else None
             baseline, _ = _window(srv, lambda s: True if s >= baseline_s else None)
             job_box: dict = {}
 
@@ -181,6 +185,11 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
                 return None
 
             training, rec = _window(srv, job_done)
+            if probe is not None:
+                probe.stop()
+            stalls = (attribute(probe, training.pop("late_recent"),
+                                spinning=training.get("wait") == "spin") if probe else None)
+            baseline.pop("late_recent", None)
             card = (httpx.get(f"{srv.url}/api/models/{rec['version']}", timeout=10).json()
                     if rec.get("version") else {})
     machine = machine_timer_baseline(baseline_s)
@@ -190,7 +199,7 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
     ok = (training["p99_period_error_ms"] <= 1.0 and training["late_5ms"] == 0)
     return {
         "benchmark": "serve-train", "pairs": [f.name for f in files], "viser": viser,
-        "loop_nice": loop_nice, "env": env or {}, "pin_web": pin_web, "loadavg_1min_end": round(os.getloadavg()[0], 2),
+        "loop_wait": loop_wait, "loop_nice": loop_nice, "env": env or {}, "pin_web": pin_web, "loadavg_1min_end": round(os.getloadavg()[0], 2),
         "machine_baseline": machine, "baseline_driving": baseline, "training": training,
         "late_5ms_per_minute": {"machine_trivial_loop": machine["late_5ms_per_minute"],
                                 "server_while_training": round(
@@ -204,6 +213,7 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
                 "job_wall_s": round(job_box.get("wall_s", float("nan")), 1),
                 "late_5ms_by_phase": job_box.get("late_by_phase"),
                 "val_mse": card.get("val_mse"), "tiny_suite": card.get("tiny_suite")},
+        "late_ticks_while_training": stalls,
         "retrain_without_loop": {"seconds": round(retrain_alone_s, 1),
                                  "epochs": len(alone.train_losses),
                                  "best_epoch": alone.best_epoch},

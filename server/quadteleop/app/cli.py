@@ -28,6 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="another origin allowed to open the WebSocket (repeatable)")
     p.add_argument("--state-hz", type=float, default=50.0, help="state messages per second (50)")
     p.add_argument("--no-viser", action="store_true", help="do not start the viser 3-D view")
+    p.add_argument("--loop-wait", default="auto", choices=("auto", "spin", "sleep"),
+                   help="how the 200 Hz loop waits between ticks: spin (steady timing, one "
+                   "busy core), sleep (saves power), auto (spin on 2+ CPUs; default)")
     p.set_defaults(handler=_serve)
 
 
@@ -42,6 +45,7 @@ def _serve(args: argparse.Namespace) -> int:
         filter_mode=args.filter_mode, model=args.model, gait=args.gait,
         token=args.token or None, data_dir=Path(args.data) if args.data else default_data_dir(),
         allow_origins=tuple(args.allow_origin), state_hz=args.state_hz, viser=not args.no_viser,
+        loop_wait=args.loop_wait,
     )
     app = create_app(settings)  # checks the settings: a bad one exits with a message
     shown = "localhost" if settings.host in ("127.0.0.1", "localhost") else settings.host
@@ -52,7 +56,7 @@ def _serve(args: argparse.Namespace) -> int:
     if settings.viser:
         print(f"                  3-D view   http://{shown}:{settings.viser_port}/", flush=True)
     print(f"                  backend {settings.backend}, filter {settings.filter_mode}, "
-          f"data {settings.data_dir}", flush=True)
+          f"data {settings.data_dir}, loop wait {settings.loop_wait_mode}", flush=True)
     config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="warning",
                             ws_max_size=1 << 20, ws_ping_interval=5.0, ws_ping_timeout=10.0)
     uvicorn.Server(config).run()

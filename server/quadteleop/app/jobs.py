@@ -185,17 +185,21 @@ class JobManager:
     """Starts, watches and cancels training jobs (one at a time) for the web process.
 
     ``activate(version)`` is called (on the watcher thread) when a job asked for
-    ``"if_better"`` and its validation MSE beat the active model's.
+    ``"if_better"`` and its validation MSE beat the active model's. ``on_busy(True)`` is
+    called when a job starts and ``on_busy(False)`` when it ends (the loop then waits for
+    its deadlines by polling, see ``loop_process.WAIT_MODES``).
     """
 
     def __init__(self, settings, registry, pairs, activate: Callable[[str], None] | None = None,
-                 synthetic_dir: Path | None = None, tiny_suite: bool = True) -> None:
+                 synthetic_dir: Path | None = None, tiny_suite: bool = True,
+                 on_busy: Callable[[bool], None] | None = None) -> None:
         from .settings import SYNTHETIC_DIR
 
         self.settings, self.registry, self.pairs = settings, registry, pairs
         self.activate = activate
         self.synthetic_dir = Path(synthetic_dir or SYNTHETIC_DIR)
         self.tiny_suite = tiny_suite
+        self.on_busy = on_busy or (lambda busy: None)
         self._mp = mp.get_context("spawn")
         self._jobs: dict[str, dict] = {}
         self._last: str | None = None
@@ -236,6 +240,7 @@ class JobManager:
             proc = self._mp.Process(target=job_main, args=(spec, q, cancel), daemon=True,
                                     name="quadteleop-train")
             proc.start()
+            self.on_busy(True)
             job["pid"] = proc.pid
             self._jobs[jid], self._last = job, jid
             self._run = {"id": jid, "proc": proc, "cancel": cancel, "queue": q, "tmp": tmp}
@@ -302,6 +307,7 @@ class JobManager:
                 job["phase"] = state
             if self._run is run:
                 self._run = None
+        self.on_busy(False)
         tmp = Path(run["tmp"])
         tmp.unlink(missing_ok=True)
         Path(str(tmp) + ".json").unlink(missing_ok=True)

@@ -28,12 +28,37 @@ BATCH_TICKS = 4
 #: per-tick row, as recorded (issue 14) — order of the tuples in ``batch["rows"]``
 ROW_FIELDS = ("t", "seq", "raw_v", "raw_r", "filt_v", "filt_r", "x", "y", "yaw", "roll", "pitch",
               "forward_speed", "yaw_rate", "estop", "watchdog", "deadman", "fell")
-#: a deadline this far behind (s) is given up: the loop re-synchronises rather than bursting
-RESYNC_S = 0.1
+#: a deadline this far behind (s) is given up: the loop re-synchronises rather than bursting.
+#: After a stall (a paused virtual machine, measured up to 60 ms) the missed ticks are not
+#: made up in a burst: their commands would reach the robot late and all at once.
+RESYNC_S = 0.02
 #: how often (ticks) the loop checks that the web process that started it is still there
 PARENT_CHECK_TICKS = 20
 #: unpaced ticks before the clock starts (standing; the statistics start after them)
 WARM_TICKS = 50
+#: how the loop waits for its next deadline: ``sleep`` (the CPU idles between ticks), ``spin``
+#: (it polls the clock, yielding, so CPU 0 never goes idle; see :func:`wait_until`), or
+#: ``auto``: spin while the robot is driven (a driver or a replay) or a training job runs
+WAIT_MODES = ("auto", "sleep", "spin")
+
+
+def wait_until(deadline: float, spin: bool, clock: Callable[[], float] = time.monotonic) -> float:
+    """Wait for ``deadline`` (``clock`` seconds) and return the time it was reached.
+
+    ``spin`` polls instead of sleeping. On a virtual machine an idle vCPU halts and the host
+    must schedule it again to deliver the timer: under load on the other core that wake-up was
+    measured at up to 20 ms (docs/architecture.md, "Waiting for the deadline"). A polling
+    loop never halts its vCPU. ``os.sched_yield`` gives the GIL and the CPU to anyone else
+    who is ready (the queue's feeder thread, a kernel worker) between polls."""
+    now = clock()
+    if spin:
+        while now < deadline:
+            os.sched_yield()
+            now = clock()
+    elif now < deadline:
+        time.sleep(deadline - now)
+        now = clock()
+    return now
 
 
 def _make_backend(spec: str):
@@ -101,6 +126,8 @@ class _Loop:
         self.filt = (0.0, 0.0)
         self.reason: str | None = None
         self.link: dict | None = None
+        self.wait = cfg.get("wait", "sleep")
+        self.busy = bool(cfg.get("busy"))  # a training job runs (told by the web process)
         self._models: queue.Queue = queue.Queue()
         self._ready: queue.Queue = queue.Queue()
         threading.Thread(target=self._loader, daemon=True, name="model-loader").start()
@@ -192,6 +219,19 @@ class _Loop:
                 self._stop_replay("stopped")
         elif kind == "reset_stats":
             self.stats.reset()
+        elif kind == "wait":
+            if msg[1] not in WAIT_MODES:
+                raise ValueError(f"unknown wait mode {msg[1]!r}")
+            self.wait = msg[1]
+        elif kind == "busy":
+            self.busy = bool(msg[1])
+
+    @property
+    def spin(self) -> bool:
+        """Whether this tick's wait polls (see ``WAIT_MODES``)."""
+        if self.wait == "auto":
+            return self.driver is not None or self.replay is not None or self.busy
+        return self.wait == "spin"
 
     def _stop_replay(self, why: str) -> None:
         label = self.replay["label"] if self.replay else None
@@ -277,7 +317,7 @@ class _Loop:
                        "reason": self.reason, "link": self.link, "rearm": g.rearm},
             "filter": {"mode": self.filter.mode, "model": self.filter.model_version,
                        "switching": self.filter.switching},
-            "loop": self.stats.summary(),
+            "loop": {**self.stats.summary(), "wait": "spin" if self.spin else "sleep"},
             "replay": None if rp is None else {"label": rp["label"], "i": rp["i"], "n": rp["n"]},
             "echo_client": None if self.echo is None else self.echo[0],
             "echo": echo,
@@ -302,10 +342,7 @@ class _Loop:
         deadline = clock()
         k = 0
         while not self.stop.is_set():
-            now = clock()
-            if now < deadline:
-                time.sleep(deadline - now)
-                now = clock()
+            now = wait_until(deadline, self.spin, clock)
             self.stats.tick_start(now, now - deadline)
             try:
                 self.tick(now)

@@ -2,7 +2,8 @@
 
 *Period error* of a tick: how late it started against its absolute deadline (ms).
 *Overrun*: a tick whose work ended after the next tick's deadline. *Late > 5 ms*: ticks that
-started more than one whole period late. Percentiles are given over the last 10 s (a ring
+started more than one whole period late (the last few are kept with their monotonic time, so a
+benchmark can set them beside what the machine did then). Percentiles are given over the last 10 s (a ring
 buffer) and since the start (a 10 µs histogram up to 100 ms; beyond that counts as 100 ms).
 
 Example::
@@ -20,6 +21,8 @@ import numpy as np
 WINDOW_TICKS = 2000  # 10 s at 200 Hz
 HIST_BIN_MS = 0.01
 HIST_BINS = 10000  # 0 .. 100 ms
+#: the last late ticks kept as ``[monotonic time (s), period error (ms)]``, newest last
+LATE_KEPT = 16
 
 
 class LoopStats:
@@ -51,6 +54,7 @@ class LoopStats:
         self.resyncs = 0
         self.max_ms = 0.0
         self.work_max_ms = 0.0
+        self.late_recent: list[list[float]] = []
         self._err = np.zeros(WINDOW_TICKS)
         self._starts = np.zeros(WINDOW_TICKS)
         self._hist = np.zeros(HIST_BINS, dtype=np.int64)
@@ -66,6 +70,7 @@ class LoopStats:
             self.max_ms = ms
         if ms > 5.0:
             self.late_5ms += 1
+            self.late_recent = [*self.late_recent[1 - LATE_KEPT:], [round(now, 4), round(ms, 2)]]
         self.ticks += 1
         self._start = now
         self._cached = None if self.ticks % 40 == 0 else self._cached
@@ -90,7 +95,8 @@ class LoopStats:
             c = dict(self._cached)
             c.update(ticks=self.ticks, overruns=self.overruns, late_5ms=self.late_5ms,
                      max_period_error_ms=round(self.max_ms, 3),
-                     work_max_ms=round(self.work_max_ms, 3), gc_max_ms=round(self.gc_max_ms, 3))
+                     work_max_ms=round(self.work_max_ms, 3), gc_max_ms=round(self.gc_max_ms, 3),
+                     late_recent=self.late_recent)
             return c
         n = min(self.ticks, WINDOW_TICKS)
         if n >= 2:
@@ -112,6 +118,7 @@ class LoopStats:
             "ticks": self.ticks,
             "work_max_ms": round(self.work_max_ms, 3),
             "gc_max_ms": round(self.gc_max_ms, 3),
+            "late_recent": self.late_recent,
             "since_start": {"p50_period_error_ms": round(self._hist_pct(0.5), 3),
                             "p99_period_error_ms": round(self._hist_pct(0.99), 3)},
         }

@@ -158,6 +158,8 @@ class LoopInfo(BaseModel):
     p50_period_error_ms: float | None = None
     max_period_error_ms: float | None = None
     ticks: int | None = None
+    #: how the loop waits between ticks: "spin" or "sleep" (``serve --loop-wait``)
+    wait: str | None = None
 
 
 class Echo(BaseModel):

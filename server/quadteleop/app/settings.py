@@ -77,6 +77,10 @@ class Settings:
     loop_nice: int | None = -10
     #: keep the web process off CPU 0, which the loop process is pinned to
     pin_web: bool = True
+    #: how the loop waits between ticks: "spin" (polls; CPU 0 never idles), "sleep" (idles;
+    #: saves a core's power), or "auto": on two or more CPUs, spin while the robot is driven
+    #: or a training job runs, and sleep otherwise
+    loop_wait: str = "auto"
 
     def check(self) -> None:
         """Raise :class:`SettingsError` for settings that are unsafe or make no sense."""
@@ -91,8 +95,18 @@ class Settings:
             raise SettingsError(f"unknown backend {self.backend!r}: sim or udp://HOST:PORT")
         if self.model is not None and not Path(self.model).is_file():
             raise SettingsError(f"no such filter model: {self.model}")
+        if self.loop_wait not in ("auto", "sleep", "spin"):
+            raise SettingsError(f"unknown loop wait {self.loop_wait!r}: auto, sleep or spin")
         if not 1.0 <= self.state_hz <= 200.0:
             raise SettingsError("state rate must be within 1 to 200 Hz")
+
+    @property
+    def loop_wait_mode(self) -> str:
+        """``loop_wait`` for the loop: ``auto`` becomes ``sleep`` on one CPU (a polling loop
+        there would starve the web process)."""
+        if self.loop_wait == "auto" and (os.cpu_count() or 1) < 2:
+            return "sleep"
+        return self.loop_wait
 
     @property
     def model_path(self) -> Path:

@@ -109,7 +109,8 @@ async def startup(ctx: AppContext) -> None:
     def auto_activate(version: str) -> None:
         activate_version(ctx, version)
 
-    jobs = JobManager(ctx.settings, reg, pairs, activate=auto_activate)
+    jobs = JobManager(ctx.settings, reg, pairs, activate=auto_activate,
+                      on_busy=lambda busy: ctx.loop.control("busy", busy=busy))
     ctx.services.update(takes=takes, guided=GuidedRecorder(ctx, takes), pairs=pairs,
                         registry=reg, jobs=jobs, recovered_takes=recovered)
     ctx.loop.subscribe(takes.on_batch)

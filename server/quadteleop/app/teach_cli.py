@@ -21,6 +21,8 @@ def register_bench(bench: argparse._SubParsersAction) -> None:
                    help="experiment: pin the web process to the last CPU (CPU 0: the loop only)")
     p.add_argument("--loop-nice", type=int, default=None,
                    help="experiment: renice the loop process (negative needs root)")
+    p.add_argument("--loop-wait", default="auto", choices=("auto", "spin", "sleep"),
+                   help="the server's --loop-wait (auto: spin on 2+ CPUs)")
     p.set_defaults(handler=_bench_serve_train)
 
 
@@ -31,6 +33,7 @@ def _bench_serve_train(args: argparse.Namespace) -> int:
 
     out = serve_train(n_pairs=args.n_pairs, baseline_s=args.baseline_seconds,
                       viser=not args.no_viser, max_epochs=args.max_epochs,
-                      loop_nice=args.loop_nice, pin_web=args.pin_web)
+                      loop_nice=args.loop_nice, pin_web=args.pin_web,
+                      loop_wait=args.loop_wait)
     print(json.dumps(out, indent=2))
     return 0 if out["target_met"] else 1
