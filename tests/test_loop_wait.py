@@ -11,35 +11,60 @@ import pytest
 
 from live import LiveServer
 from quadteleop.app.bench_probe import StallProbe, attribute
-from quadteleop.app.loop_process import wait_until
+from quadteleop.app.loop_process import Waiter
 from quadteleop.app.loop_stats import LATE_KEPT, LoopStats
 from quadteleop.app.settings import SYNTHETIC_DIR, Settings, SettingsError
 from wsclient import Driver
 
 
 class FakeClock:
-    def __init__(self, step: float) -> None:
-        self.t, self.step, self.calls = 0.0, step, 0
+    """Advances ``step`` a call; a call listed in ``jumps`` advances that much instead."""
+
+    def __init__(self, step: float, jumps: dict[int, float] | None = None) -> None:
+        self.t, self.step, self.calls, self.jumps = 0.0, step, 0, jumps or {}
 
     def __call__(self) -> float:
         self.calls += 1
-        self.t += self.step
+        self.t += self.jumps.get(self.calls, self.step)
         return self.t
 
 
 def test_spin_polls_the_clock_until_the_deadline() -> None:
     clock = FakeClock(0.0001)
-    reached = wait_until(0.005, True, clock)
+    w = Waiter(clock, switches=lambda: 0)
+    reached = w.wait(0.005, True)
     assert 0.005 <= reached < 0.0052
-    assert clock.calls >= 49  # polled, never slept
+    assert clock.calls >= 49 and w.shared == 0  # polled, never slept
+
+
+def test_a_yield_that_ran_another_task_turns_spinning_into_sleeping_for_a_while() -> None:
+    clock = FakeClock(0.0001, jumps={5: 0.003})  # the 4th yield took 3 ms ...
+    w = Waiter(clock, switches=lambda: int(clock.calls >= 5),  # ... switched out ...
+               cpu=lambda: 0.0)  # ... and not for a thread of its own
+    t0 = time.monotonic()
+    w.wait(0.02, True)  # the fake clock is at ~3.5 ms: the rest is one real sleep of ~16 ms
+    assert w.shared == 1 and time.monotonic() - t0 >= 0.01
+    calls = clock.calls
+    w.wait(clock.t + 0.001, True)  # within SHARED_HOLD_S: asleep, no polling
+    assert clock.calls - calls <= 2
+    # a late yield without a context switch (the host paused the vCPU) keeps polling
+    steady = Waiter(FakeClock(0.0001, jumps={3: 0.004}), switches=lambda: 0)
+    steady.wait(0.008, True)
+    assert steady.shared == 0
+    # nor does a late yield that ran a thread of this process (its CPU time covers it)
+    own = FakeClock(0.0001, jumps={3: 0.004})
+    mine = Waiter(own, switches=lambda: int(own.calls >= 3), cpu=lambda: own.t)
+    mine.wait(0.008, True)
+    assert mine.shared == 0
 
 
 def test_sleep_waits_in_one_sleep() -> None:
+    w = Waiter()
     t0 = time.monotonic()
-    reached = wait_until(t0 + 0.02, False)
+    reached = w.wait(t0 + 0.02, False)
     assert reached >= t0 + 0.02
     # a deadline already past returns at once, either way
-    assert wait_until(0.0, False) > 0 and wait_until(0.0, True) > 0
+    assert w.wait(0.0, False) > 0 and w.wait(0.0, True) > 0
 
 
 def test_settings_refuse_an_unknown_wait_and_auto_stays_auto_on_two_cpus(monkeypatch) -> None:
@@ -52,13 +77,21 @@ def test_settings_refuse_an_unknown_wait_and_auto_stays_auto_on_two_cpus(monkeyp
     assert Settings(loop_wait="spin").loop_wait_mode == "spin"
 
 
+def test_a_wait_says_whether_it_polled_all_along() -> None:
+    w = Waiter(FakeClock(0.0001), switches=lambda: 0)
+    w.wait(0.001, True)
+    assert w.polled
+    w.wait(0.0, False)
+    assert not w.polled
+
+
 def test_late_ticks_are_logged_with_their_time_newest_last() -> None:
     s = LoopStats()
     for k in range(100):
         s.tick_start(10.0 + k * 0.005, 0.008 if k % 3 == 0 else 0.0001)
     late = s.summary()["late_recent"]
     assert s.late_5ms == 34 and len(late) == LATE_KEPT
-    assert late[-1] == [round(10.0 + 99 * 0.005, 4), 8.0]
+    assert late[-1] == [round(10.0 + 99 * 0.005, 4), 8.0, 0]
     assert all(b[0] > a[0] for a, b in zip(late, late[1:]))
     s.reset()
     assert s.summary()["late_recent"] == []
@@ -85,6 +118,8 @@ def test_attribute_names_each_kind_of_stall() -> None:
     assert out["by_verdict"]["vcpu_stopped"] == 1 and out["machine"] == 1, out
     # a sleeping loop's lost time is its sleep: no verdict from it
     assert attribute(_probe(stopped), [[0.735, 28.0]], spinning=False)["loop_own"] == 1
+    assert attribute(_probe(stopped), [[0.735, 28.0, 0]])["loop_own"] == 1
+    assert attribute(_probe(stopped), [[0.735, 28.0, 1]], spinning=False)["machine"] == 1
     assert attribute(_probe(guest), [[0.735, 28.0]])["by_verdict"]["guest"] == 1
     assert attribute(_probe(steal), [[0.72, 18.0]])["by_verdict"]["host_steal"] == 1
     quiet = attribute(_probe(even), [[0.5, 7.0]])

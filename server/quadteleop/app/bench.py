@@ -162,23 +162,29 @@ def client_off_loop_cpu() -> None:
             pass
 
 
-def machine_timer_baseline(seconds: float = 20.0, work_ms: float = 2.5) -> dict:
+def machine_timer_baseline(seconds: float = 20.0, work_ms: float = 2.5,
+                           spin: bool = False) -> dict:
     """What this machine does to a trivial 200 Hz loop: CPU 0, the loop's nice value, absolute
-    deadlines, ``work_ms`` of busy work per tick, nothing else. Ticks late > 5 ms here are the
-    machine's (a virtual CPU preempted by its host), not the server's."""
+    deadlines, ``work_ms`` of busy work per tick, nothing else; waiting like the server's loop
+    (``spin``: polling, see ``loop_process.Waiter``). Ticks late > 5 ms here are the
+    machine's (a virtual CPU preempted by its host), not the server's; ``late`` lists them
+    as ``[monotonic time, ms]``."""
+    from .loop_process import Waiter
+
     n = os.cpu_count() or 1
     old = os.sched_getaffinity(0)
     if n >= 2:
         os.sched_setaffinity(0, {0})
+    waiter = Waiter()
     try:
-        dt, errs, k = 0.005, [], 0
+        dt, errs, late, k = 0.005, [], [], 0
         deadline = time.monotonic()
         while k < int(seconds / dt):
-            now = time.monotonic()
-            if now < deadline:
-                time.sleep(deadline - now)
-            start = time.monotonic()
+            start = waiter.wait(deadline, spin)
             errs.append(start - deadline)
+            if start - deadline > 0.005:
+                late.append([round(start, 4), round((start - deadline) * 1000.0, 2),
+                             int(waiter.polled)])
             while time.monotonic() - start < work_ms / 1000.0:
                 pass
             deadline += dt
@@ -187,10 +193,12 @@ def machine_timer_baseline(seconds: float = 20.0, work_ms: float = 2.5) -> dict:
         os.sched_setaffinity(0, old)
     e = np.asarray(errs) * 1000.0
     p50, p99 = np.percentile(e, [50, 99])
-    return {"seconds": seconds, "work_ms": work_ms, "p50_period_error_ms": round(float(p50), 3),
+    return {"seconds": seconds, "work_ms": work_ms, "wait": "spin" if spin else "sleep",
+            "p50_period_error_ms": round(float(p50), 3),
             "p99_period_error_ms": round(float(p99), 3), "max_period_error_ms":
             round(float(e.max()), 3), "late_5ms": int((e > 5.0).sum()),
-            "late_5ms_per_minute": round(float((e > 5.0).sum()) * 60.0 / seconds, 1)}
+            "late_5ms_per_minute": round(float((e > 5.0).sum()) * 60.0 / seconds, 1),
+            "late": late[-50:]}
 
 
 def serve_loop(seconds: float = 60.0, viewers: int = 10, baseline_s: float = 15.0) -> dict:

@@ -100,12 +100,13 @@ class StallProbe:
 
 
 def attribute(probe: StallProbe, late: list[list[float]], spinning: bool = True) -> dict:
-    """Each late tick ``[t, ms]`` with the counters around it, and a verdict, first match
-    (each needs at least half the lateness):
+    """Each late tick ``[t, ms]`` or ``[t, ms, polled]`` with the counters around it, and a
+    verdict, first match (each needs at least half the lateness):
 
     * ``vm_pause``: the probe on the other CPU stopped as well: the whole machine stopped;
-    * ``vcpu_stopped`` (only for a ``spinning`` loop, which never sleeps): the loop thread
-      neither ran nor waited in this kernel, so its virtual CPU was stopped by the host;
+    * ``vcpu_stopped`` (only for a tick whose wait polled, ``polled`` or else ``spinning``:
+      a polling loop never sleeps): the loop thread neither ran nor waited in this kernel, so
+      its virtual CPU was stopped by the host;
     * ``guest``: the thread waited on the runqueue: another task of this machine had CPU 0;
     * ``host_steal``: CPU 0 had steal time (10 ms units: coarse);
     * ``unexplained``: none of these: the loop's own doing (its work took that long).
@@ -115,13 +116,15 @@ def attribute(probe: StallProbe, late: list[list[float]], spinning: bool = True)
     ticks = []
     verdicts = {"vm_pause": 0, "vcpu_stopped": 0, "guest": 0, "host_steal": 0,
                 "unexplained": 0}
-    for t, ms in late:
+    for tick in late:
+        t, ms = tick[0], tick[1]
+        polled = bool(tick[2]) if len(tick) > 2 else spinning
         c = probe.around(t - ms / 1000.0 - SLACK_S, t + SLACK_S)
         if c is None:
             verdict = "unexplained"
         elif c["probe_stopped_ms"] >= ms / 2:
             verdict = "vm_pause"
-        elif spinning and c["lost_ms"] >= ms / 2:
+        elif polled and c["lost_ms"] >= ms / 2:
             verdict = "vcpu_stopped"
         elif c["run_delay_ms"] >= ms / 2:
             verdict = "guest"
@@ -130,7 +133,7 @@ def attribute(probe: StallProbe, late: list[list[float]], spinning: bool = True)
         else:
             verdict = "unexplained"
         verdicts[verdict] += 1
-        ticks.append({"t": t, "late_ms": ms, "verdict": verdict, **(c or {})})
+        ticks.append({"t": t, "late_ms": ms, "polled": polled, "verdict": verdict, **(c or {})})
     machine = verdicts["vm_pause"] + verdicts["vcpu_stopped"] + verdicts["guest"] + \
         verdicts["host_steal"]
     return {"by_verdict": verdicts, "machine": machine, "loop_own": verdicts["unexplained"],

@@ -93,7 +93,8 @@ def _stats(srv: LiveServer, seconds: float) -> dict:
             "max_period_error_ms": st["max_period_error_ms"],
             "late_5ms": st["late_5ms"], "overruns": st["overruns"],
             "work_max_ms": st.get("work_max_ms"), "gc_max_ms": st.get("gc_max_ms"),
-            "late_recent": st.get("late_recent", []), "wait": st.get("wait")}
+            "late_recent": st.get("late_recent", []), "wait": st.get("wait"),
+            "wait_shared": st.get("wait_shared")}
 
 
 def _window(srv: LiveServer, until) -> tuple[dict, object]:
@@ -193,15 +194,25 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
             card = (httpx.get(f"{srv.url}/api/models/{rec['version']}", timeout=10).json()
                     if rec.get("version") else {})
     machine = machine_timer_baseline(baseline_s)
+    # the same trivial loop waiting as the server's loop did, as long as the training window,
+    # its late ticks set beside the same probe: what the machine alone does meanwhile
+    spin_probe = StallProbe(os.getpid()).start()
+    machine_spin = machine_timer_baseline(training["seconds"], spin=True)
+    spin_probe.stop()
+    machine_spin["late_ticks"] = attribute(spin_probe, machine_spin.pop("late"))
     t0 = time.perf_counter()
     alone = train_filter(files, arch="proposed", seed=0, threads=1)
     retrain_alone_s = time.perf_counter() - t0
     ok = (training["p99_period_error_ms"] <= 1.0 and training["late_5ms"] == 0)
+    ok_but_machine = (training["p99_period_error_ms"] <= 1.0 and stalls is not None
+                      and stalls["loop_own"] == 0)
     return {
         "benchmark": "serve-train", "pairs": [f.name for f in files], "viser": viser,
         "loop_wait": loop_wait, "loop_nice": loop_nice, "env": env or {}, "pin_web": pin_web, "loadavg_1min_end": round(os.getloadavg()[0], 2),
-        "machine_baseline": machine, "baseline_driving": baseline, "training": training,
+        "machine_baseline": machine, "machine_baseline_spin": machine_spin,
+        "baseline_driving": baseline, "training": training,
         "late_5ms_per_minute": {"machine_trivial_loop": machine["late_5ms_per_minute"],
+                                "machine_trivial_loop_spin": machine_spin["late_5ms_per_minute"],
                                 "server_while_training": round(
                                     training["late_5ms"] * 60.0 / max(training["seconds"], 1e-9),
                                     1)},
@@ -219,4 +230,5 @@ def serve_train(n_pairs: int = 6, baseline_s: float = 15.0, viser: bool = True,
                                  "best_epoch": alone.best_epoch},
         "target": "while training: loop p99 period error <= 1 ms and no tick late > 5 ms",
         "target_met": ok,
+        "target_met_but_for_machine_stalls": ok_but_machine,
     }

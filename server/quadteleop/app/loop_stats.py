@@ -21,7 +21,8 @@ import numpy as np
 WINDOW_TICKS = 2000  # 10 s at 200 Hz
 HIST_BIN_MS = 0.01
 HIST_BINS = 10000  # 0 .. 100 ms
-#: the last late ticks kept as ``[monotonic time (s), period error (ms)]``, newest last
+#: the last late ticks kept as ``[monotonic time (s), period error (ms), polled (1) or slept
+#: (0) before it]``, newest last
 LATE_KEPT = 16
 
 
@@ -60,7 +61,7 @@ class LoopStats:
         self._hist = np.zeros(HIST_BINS, dtype=np.int64)
         self._cached: dict | None = None
 
-    def tick_start(self, now: float, error_s: float) -> None:
+    def tick_start(self, now: float, error_s: float, polled: bool = False) -> None:
         ms = max(0.0, error_s * 1000.0)
         i = self.ticks % WINDOW_TICKS
         self._err[i] = ms
@@ -70,7 +71,8 @@ class LoopStats:
             self.max_ms = ms
         if ms > 5.0:
             self.late_5ms += 1
-            self.late_recent = [*self.late_recent[1 - LATE_KEPT:], [round(now, 4), round(ms, 2)]]
+            self.late_recent = [*self.late_recent[1 - LATE_KEPT:],
+                                [round(now, 4), round(ms, 2), int(polled)]]
         self.ticks += 1
         self._start = now
         self._cached = None if self.ticks % 40 == 0 else self._cached
