@@ -144,41 +144,41 @@ async def _wait_mode(d: Driver, mode: str, timeout: float = 5.0) -> dict:
 
 
 @pytest.mark.e2e
-def test_auto_spins_while_driven_and_while_training(tmp_path) -> None:
+def test_auto_spins_while_a_job_runs_and_sleeps_otherwise(tmp_path) -> None:
     data = tmp_path / "data"
     (data / "pairs").mkdir(parents=True)
-    shutil.copy(SYNTHETIC_DIR / "pair_000_to_max.csv", data / "pairs" / "p-20261215-000000-000000.csv")
-    shutil.copy(SYNTHETIC_DIR / "pair_000_to_max.csv.json",
-                data / "pairs" / "p-20261215-000000-000000.csv.json")
+    pid = "p-20261215-000000-000000"
+    shutil.copy(SYNTHETIC_DIR / "pair_000_to_max.csv", data / "pairs" / f"{pid}.csv")
+    shutil.copy(SYNTHETIC_DIR / "pair_000_to_max.csv.json", data / "pairs" / f"{pid}.csv.json")
 
     async def go(srv: LiveServer) -> None:
         async with Driver(srv.ws_url) as d:
             await _wait_mode(d, "sleep")  # nobody drives: the loop idles between ticks
             await d.take()
-            await _wait_mode(d, "spin")
-            await d.control("release")
-            await _wait_mode(d, "sleep")
+            await d.stream(0.5, 0.0, True, seconds=0.5)
+            # driving alone: still asleep between ticks (a browser here needs CPU 0 too)
+            assert {s["loop"]["wait"] for _, s in d.states[-10:]} == {"sleep"}
             async with httpx.AsyncClient(base_url=srv.url, timeout=30) as c:
                 r = await c.post("/api/train", json={"pairs": "all", "include_synthetic": False,
                                                      "max_epochs": 400, "activate": "manual"})
                 assert r.status_code in (200, 201, 202), r.text
                 job = r.json()["job"]
-                await _wait_mode(d, "spin", 10.0)  # a job runs: spin, with no driver
+                await _wait_mode(d, "spin", 10.0)  # a job runs: the loop polls
                 assert (await c.get(f"/api/train/{job}")).json()["state"] == "running"
                 await c.delete(f"/api/train/{job}")
-            await _wait_mode(d, "sleep")
+            await _wait_mode(d, "sleep")  # and sleeps again once it ended
 
     with LiveServer(data, viser=False) as srv:
         asyncio.run(go(srv))
 
 
 @pytest.mark.e2e
-def test_sleep_is_kept_while_driving(tmp_path) -> None:
+def test_spin_polls_whenever_asked(tmp_path) -> None:
     async def go(srv: LiveServer) -> None:
         async with Driver(srv.ws_url) as d:
-            await d.take()
-            await d.stream(0.5, 0.0, True, seconds=0.5)
-            assert {s["loop"]["wait"] for _, s in d.states[-10:]} == {"sleep"}
+            await _wait_mode(d, "spin")
+            st = (await asyncio.to_thread(httpx.get, srv.url + "/api/status")).json()["loop"]
+            assert st["wait"] == "spin" and st["wait_shared"] >= 0
 
-    with LiveServer(tmp_path, "--loop-wait", "sleep", viser=False) as srv:
+    with LiveServer(tmp_path, "--loop-wait", "spin", viser=False) as srv:
         asyncio.run(go(srv))

@@ -29,8 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--state-hz", type=float, default=50.0, help="state messages per second (50)")
     p.add_argument("--no-viser", action="store_true", help="do not start the viser 3-D view")
     p.add_argument("--loop-wait", default="auto", choices=("auto", "spin", "sleep"),
-                   help="how the 200 Hz loop waits between ticks: spin (steady timing, one "
-                   "busy core), sleep (saves power), auto (spin on 2+ CPUs; default)")
+                   help="how the 200 Hz loop waits between ticks: spin (polls: steady timing, "
+                   "one busy core), sleep, or auto (default: spin while a training job runs, "
+                   "on 2+ CPUs)")
     p.set_defaults(handler=_serve)
 
 

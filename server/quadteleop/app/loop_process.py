@@ -38,7 +38,7 @@ PARENT_CHECK_TICKS = 20
 WARM_TICKS = 50
 #: how the loop waits for its next deadline: ``sleep`` (the CPU idles between ticks), ``spin``
 #: (it polls the clock, yielding, so CPU 0 never goes idle; see :class:`Waiter`), or
-#: ``auto``: spin while the robot is driven (a driver or a replay) or a training job runs
+#: ``auto``: spin while a training job runs (it keeps CPU 1 busy), sleep otherwise
 WAIT_MODES = ("auto", "sleep", "spin")
 
 
@@ -275,7 +275,7 @@ class _Loop:
     def spin(self) -> bool:
         """Whether this tick's wait polls (see ``WAIT_MODES``)."""
         if self.wait == "auto":
-            return self.driver is not None or self.replay is not None or self.busy
+            return self.busy
         return self.wait == "spin"
 
     def _stop_replay(self, why: str) -> None:

@@ -78,8 +78,8 @@ class Settings:
     #: keep the web process off CPU 0, which the loop process is pinned to
     pin_web: bool = True
     #: how the loop waits between ticks: "spin" (polls; CPU 0 never idles), "sleep" (idles;
-    #: saves a core's power), or "auto": on two or more CPUs, spin while the robot is driven
-    #: or a training job runs, and sleep otherwise
+    #: saves a core's power), or "auto": on two or more CPUs, spin while a training job runs,
+    #: and sleep otherwise
     loop_wait: str = "auto"
 
     def check(self) -> None:

@@ -22,7 +22,7 @@ def register_bench(bench: argparse._SubParsersAction) -> None:
     p.add_argument("--loop-nice", type=int, default=None,
                    help="experiment: renice the loop process (negative needs root)")
     p.add_argument("--loop-wait", default="auto", choices=("auto", "spin", "sleep"),
-                   help="the server's --loop-wait (auto: spin on 2+ CPUs)")
+                   help="the server's --loop-wait (auto: spin while the job runs)")
     p.set_defaults(handler=_bench_serve_train)
 
 
