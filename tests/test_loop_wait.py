@@ -31,31 +31,10 @@ class FakeClock:
 
 def test_spin_polls_the_clock_until_the_deadline() -> None:
     clock = FakeClock(0.0001)
-    w = Waiter(clock, switches=lambda: 0)
+    w = Waiter(clock)
     reached = w.wait(0.005, True)
     assert 0.005 <= reached < 0.0052
-    assert clock.calls >= 49 and w.shared == 0  # polled, never slept
-
-
-def test_a_yield_that_ran_another_task_turns_spinning_into_sleeping_for_a_while() -> None:
-    clock = FakeClock(0.0001, jumps={5: 0.003})  # the 4th yield took 3 ms ...
-    w = Waiter(clock, switches=lambda: int(clock.calls >= 5),  # ... switched out ...
-               cpu=lambda: 0.0)  # ... and not for a thread of its own
-    t0 = time.monotonic()
-    w.wait(0.02, True)  # the fake clock is at ~3.5 ms: the rest is one real sleep of ~16 ms
-    assert w.shared == 1 and time.monotonic() - t0 >= 0.01
-    calls = clock.calls
-    w.wait(clock.t + 0.001, True)  # within SHARED_HOLD_S: asleep, no polling
-    assert clock.calls - calls <= 2
-    # a late yield without a context switch (the host paused the vCPU) keeps polling
-    steady = Waiter(FakeClock(0.0001, jumps={3: 0.004}), switches=lambda: 0)
-    steady.wait(0.008, True)
-    assert steady.shared == 0
-    # nor does a late yield that ran a thread of this process (its CPU time covers it)
-    own = FakeClock(0.0001, jumps={3: 0.004})
-    mine = Waiter(own, switches=lambda: int(own.calls >= 3), cpu=lambda: own.t)
-    mine.wait(0.008, True)
-    assert mine.shared == 0
+    assert clock.calls >= 49 and w.polled  # polled, never slept
 
 
 def test_sleep_waits_in_one_sleep() -> None:
@@ -78,7 +57,7 @@ def test_settings_refuse_an_unknown_wait_and_auto_stays_auto_on_two_cpus(monkeyp
 
 
 def test_a_wait_says_whether_it_polled_all_along() -> None:
-    w = Waiter(FakeClock(0.0001), switches=lambda: 0)
+    w = Waiter(FakeClock(0.0001))
     w.wait(0.001, True)
     assert w.polled
     w.wait(0.0, False)
@@ -178,7 +157,7 @@ def test_spin_polls_whenever_asked(tmp_path) -> None:
         async with Driver(srv.ws_url) as d:
             await _wait_mode(d, "spin")
             st = (await asyncio.to_thread(httpx.get, srv.url + "/api/status")).json()["loop"]
-            assert st["wait"] == "spin" and st["wait_shared"] >= 0
+            assert st["wait"] == "spin"
 
     with LiveServer(tmp_path, "--loop-wait", "spin", viser=False) as srv:
         asyncio.run(go(srv))

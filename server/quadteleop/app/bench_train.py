@@ -93,8 +93,7 @@ def _stats(srv: LiveServer, seconds: float) -> dict:
             "max_period_error_ms": st["max_period_error_ms"],
             "late_5ms": st["late_5ms"], "overruns": st["overruns"],
             "work_max_ms": st.get("work_max_ms"), "gc_max_ms": st.get("gc_max_ms"),
-            "late_recent": st.get("late_recent", []), "wait": st.get("wait"),
-            "wait_shared": st.get("wait_shared")}
+            "late_recent": st.get("late_recent", []), "wait": st.get("wait")}
 
 
 def _window(srv: LiveServer, until) -> tuple[dict, object]:

@@ -42,22 +42,6 @@ WARM_TICKS = 50
 WAIT_MODES = ("auto", "sleep", "spin")
 
 
-#: a yield that gave this long (s) to another process (the thread was switched out, and
-#: neither this process's threads nor a stalled host account for the time) means another
-#: task wants CPU 0 ...
-SHARED_YIELD_S = 0.001
-#: ... and then the loop sleeps to its deadlines for this long (s): the timer of a sleeping
-#: loop preempts the other task at once, where a polling one waits for the scheduler's tick
-SHARED_HOLD_S = 1.0
-
-
-def _switches() -> int:
-    """Involuntary context switches of the calling thread (a yield that ran someone else)."""
-    import resource
-
-    return resource.getrusage(resource.RUSAGE_THREAD).ru_nivcsw
-
-
 class Waiter:
     """Waits for a tick's deadline (``clock`` seconds); :meth:`wait` returns when it was reached.
 
@@ -65,41 +49,21 @@ class Waiter:
     must schedule it again to deliver the timer: with the other core busy, that wake-up was
     measured at up to 20 ms (docs/architecture.md, "Waiting for the deadline"). A polling
     loop never halts its vCPU. Between polls ``os.sched_yield`` hands the GIL and the CPU to
-    anyone ready (the queue's feeder thread, a kernel worker). When a yield comes back late
-    because another process ran, that process shares CPU 0 (a browser on the same machine): polling
-    would then wait for the scheduler's next tick (4 ms) to get the CPU back, so the loop
-    sleeps to its deadlines for ``SHARED_HOLD_S`` and polls again after (``shared`` counts
-    these)."""
+    anyone ready (the queue's feeder thread, a kernel worker)."""
 
-    def __init__(self, clock: Callable[[], float] = time.monotonic,
-                 switches: Callable[[], int] = _switches,
-                 cpu: Callable[[], float] = time.process_time) -> None:
-        self.clock, self.switches, self.cpu = clock, switches, cpu
-        self.shared = 0
-        self.polled = False  # the last wait polled all along (False: it slept, or part of it)
-        self._sleep_until = float("-inf")
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self.clock = clock
+        self.polled = False  # the last wait polled (False: it slept)
 
     def wait(self, deadline: float, spin: bool) -> float:
         clock = self.clock
         now = clock()
-        self.polled = spin and now >= self._sleep_until
-        if self.polled:
-            cpu, switches = self.cpu, self.switches
+        self.polled = spin
+        if spin:
             while now < deadline:
-                c0, s0 = cpu(), switches()
                 os.sched_yield()
-                t = clock()
-                # a long yield in which this thread was switched out, and the time went to
-                # another process: neither a stalled host (no switch) nor this process's own
-                # threads (the queue's feeder above all, on CPU 0 too: their CPU time)
-                if t - now > SHARED_YIELD_S and switches() > s0 and \
-                        (t - now) - (cpu() - c0) > SHARED_YIELD_S:
-                    self.shared += 1
-                    self._sleep_until = t + SHARED_HOLD_S
-                    now, self.polled = t, False
-                    break  # the rest of this wait asleep
-                now = t
-        if now < deadline:
+                now = clock()
+        elif now < deadline:
             time.sleep(deadline - now)
             now = clock()
         return now
@@ -171,7 +135,6 @@ class _Loop:
         self.reason: str | None = None
         self.link: dict | None = None
         self.wait = cfg.get("wait", "sleep")
-        self.waiter: Waiter | None = None
         self.busy = bool(cfg.get("busy"))  # a training job runs (told by the web process)
         self._models: queue.Queue = queue.Queue()
         self._ready: queue.Queue = queue.Queue()
@@ -362,8 +325,7 @@ class _Loop:
                        "reason": self.reason, "link": self.link, "rearm": g.rearm},
             "filter": {"mode": self.filter.mode, "model": self.filter.model_version,
                        "switching": self.filter.switching},
-            "loop": {**self.stats.summary(), "wait": "spin" if self.spin else "sleep",
-                     "wait_shared": self.waiter.shared if self.waiter else 0},
+            "loop": {**self.stats.summary(), "wait": "spin" if self.spin else "sleep"},
             "replay": None if rp is None else {"label": rp["label"], "i": rp["i"], "n": rp["n"]},
             "echo_client": None if self.echo is None else self.echo[0],
             "echo": echo,
@@ -385,7 +347,7 @@ class _Loop:
         self._ppid = os.getppid()
         self.warm_up()
         clock = time.monotonic
-        waiter = self.waiter = Waiter(clock)
+        waiter = Waiter(clock)
         deadline = clock()
         k = 0
         while not self.stop.is_set():
