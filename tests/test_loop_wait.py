@@ -11,8 +11,8 @@ import pytest
 
 from live import LiveServer
 from quadteleop.app.bench_probe import StallProbe, attribute
-from quadteleop.app.loop_process import Waiter
 from quadteleop.app.loop_stats import LATE_KEPT, LoopStats
+from quadteleop.app.loop_wait import Waiter
 from quadteleop.app.settings import SYNTHETIC_DIR, Settings, SettingsError
 from wsclient import Driver
 

@@ -166,10 +166,10 @@ def machine_timer_baseline(seconds: float = 20.0, work_ms: float = 2.5,
                            spin: bool = False) -> dict:
     """What this machine does to a trivial 200 Hz loop: CPU 0, the loop's nice value, absolute
     deadlines, ``work_ms`` of busy work per tick, nothing else; waiting like the server's loop
-    (``spin``: polling, see ``loop_process.Waiter``). Ticks late > 5 ms here are the
+    (``spin``: polling, see ``loop_wait.Waiter``). Ticks late > 5 ms here are the
     machine's (a virtual CPU preempted by its host), not the server's; ``late`` lists them
     as ``[monotonic time, ms]``."""
-    from .loop_process import Waiter
+    from .loop_wait import Waiter
 
     n = os.cpu_count() or 1
     old = os.sched_getaffinity(0)

@@ -187,7 +187,7 @@ class JobManager:
     ``activate(version)`` is called (on the watcher thread) when a job asked for
     ``"if_better"`` and its validation MSE beat the active model's. ``on_busy(True)`` is
     called when a job starts and ``on_busy(False)`` when it ends (the loop then waits for
-    its deadlines by polling, see ``loop_process.WAIT_MODES``).
+    its deadlines by polling, see ``loop_wait.WAIT_MODES``).
     """
 
     def __init__(self, settings, registry, pairs, activate: Callable[[str], None] | None = None,
