@@ -102,8 +102,11 @@ def x_of(st: dict) -> float:
 
 def assert_stopped(probe: ServerProbe, what: str) -> dict:
     """The raw command is zero, the filtered one has decayed, and x no longer advances."""
+    # (the docstring's "decayed" was not checked: a sway of the gait could take the speed below
+    # 0.05 m/s while the learned filter was still ramping v down, and x then moved 3.1 cm)
     st = probe.wait_for(lambda s: s.get("filter") is not None and s["robot"]["forward_speed"] < 0.05
-                        and s["safety"]["deadman"] is False, timeout_s=8, what=what)
+                        and s["safety"]["deadman"] is False and s["raw"]["v"] == 0.0
+                        and abs(s["filtered"]["v"]) < 0.02, timeout_s=8, what=what)
     x0 = x_of(st)
     time.sleep(0.6)
     x1 = x_of(probe.status())

@@ -29,6 +29,9 @@ class Status(BaseModel):
     viser_port: int | None
     link: dict[str, Any] | None = None
     model_error: str | None = None
+    #: the command of the newest state: raw (after the safety gate) and filtered
+    raw: dict[str, float] | None = None
+    filtered: dict[str, float] | None = None
 
 
 @router.get("/status", response_model=Status)
@@ -51,6 +54,8 @@ def status(ctx: Annotated[AppContext, Depends(get_ctx)]) -> Status:
         viser_port=ctx.scene.port if ctx.scene is not None else None,
         link=safety.get("link"),
         model_error=ctx.loop.last_model_error,
+        raw=st.get("raw"),
+        filtered=st.get("filtered"),
     )
 
 
