@@ -178,7 +178,12 @@ def test_ten_thousand_bad_messages(server):
             for k, f in enumerate(frames):
                 await c.ws.send(f)
                 await asyncio.sleep(max(0.0, t0 + (k + 1) / 300.0 - time.monotonic()))
-            await asyncio.sleep(0.5)
+            # every frame is answered; on a loaded machine the answers may trail the sends
+            # (a fixed 0.5 s once saw 1535 of 1990 in), so wait for them, for 10 s at most
+            deadline = time.monotonic() + 10.0
+            while len(c.errors) < len(frames) and time.monotonic() < deadline:
+                await asyncio.sleep(0.05)
+            await asyncio.sleep(0.2)  # and nothing more than one answer a frame
             limited = sum(e["code"] == "rate_limited" for e in c.errors)
             return len(c.errors) - limited, limited
 
