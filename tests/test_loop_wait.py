@@ -18,14 +18,14 @@ from wsclient import Driver
 
 
 class FakeClock:
-    """Advances ``step`` a call; a call listed in ``jumps`` advances that much instead."""
+    """Advances ``step`` a call."""
 
-    def __init__(self, step: float, jumps: dict[int, float] | None = None) -> None:
-        self.t, self.step, self.calls, self.jumps = 0.0, step, 0, jumps or {}
+    def __init__(self, step: float) -> None:
+        self.t, self.step, self.calls = 0.0, step, 0
 
     def __call__(self) -> float:
         self.calls += 1
-        self.t += self.jumps.get(self.calls, self.step)
+        self.t += self.step
         return self.t
 
 

@@ -134,7 +134,6 @@ def attribute(probe: StallProbe, late: list[list[float]], spinning: bool = True)
             verdict = "unexplained"
         verdicts[verdict] += 1
         ticks.append({"t": t, "late_ms": ms, "polled": polled, "verdict": verdict, **(c or {})})
-    machine = verdicts["vm_pause"] + verdicts["vcpu_stopped"] + verdicts["guest"] + \
-        verdicts["host_steal"]
-    return {"by_verdict": verdicts, "machine": machine, "loop_own": verdicts["unexplained"],
+    own = verdicts["unexplained"]
+    return {"by_verdict": verdicts, "machine": len(ticks) - own, "loop_own": own,
             "ticks": ticks, "samples": len(probe.samples)}

@@ -92,7 +92,7 @@ class LoopHandle:
         self._fatal: str | None = None
         self._mp = mp.get_context("spawn")
         self._model_blob: bytes | None = None
-        self._wait, self._busy = settings.loop_wait_mode, False
+        self._busy = False  # a training job runs (kept for a restarted loop process)
 
     def subscribe(self, fn: Callable[[dict], None]) -> None:
         """``fn(batch)`` for every batch (on the reader thread; keep it quick)."""
@@ -110,7 +110,7 @@ class LoopHandle:
         return {"backend": self.settings.backend, "gait": self.settings.gait,
                 "filter_mode": self.settings.filter_mode, "watchdog_s": self.settings.watchdog_s,
                 "model_onnx": self._model_blob, "model_version": self.model_version,
-                "nice": self.settings.loop_nice, "wait": self._wait,
+                "nice": self.settings.loop_nice, "wait": self.settings.loop_wait_mode,
                 "busy": self._busy}
 
     def start(self, timeout_s: float = 120.0) -> None:
@@ -179,7 +179,7 @@ class LoopHandle:
     def control(self, action: str, **kw) -> None:
         """``estop`` (by), ``clear``, ``reset``, ``driver`` (client_id), ``filter`` (mode),
         ``model`` (path, version), ``replay`` (commands, label, filter), ``replay_stop``,
-        ``reset_stats``, ``wait`` (mode: auto, spin, sleep), ``busy`` (busy: a job runs)."""
+        ``reset_stats``, ``busy`` (busy: a job runs)."""
         if action == "estop":
             self._put(("estop", kw.get("by")))
         elif action == "driver":
@@ -191,9 +191,6 @@ class LoopHandle:
                              daemon=True).start()
         elif action == "replay":
             self._put(("replay", kw["commands"], kw.get("label", ""), kw.get("filter")))
-        elif action == "wait":
-            self._wait = kw["mode"]  # (kept for a restarted loop process)
-            self._put(("wait", kw["mode"]))
         elif action == "busy":
             self._busy = bool(kw["busy"])
             self._put(("busy", self._busy))

@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable
 
 from .loop_stats import LoopStats
-from .loop_wait import WAIT_MODES, Waiter
+from .loop_wait import Waiter
 
 log = logging.getLogger("quadteleop.loop")
 
@@ -195,16 +195,12 @@ class _Loop:
                 self._stop_replay("stopped")
         elif kind == "reset_stats":
             self.stats.reset()
-        elif kind == "wait":
-            if msg[1] not in WAIT_MODES:
-                raise ValueError(f"unknown wait mode {msg[1]!r}")
-            self.wait = msg[1]
         elif kind == "busy":
             self.busy = bool(msg[1])
 
     @property
     def spin(self) -> bool:
-        """Whether this tick's wait polls (see ``WAIT_MODES``)."""
+        """Whether this tick's wait polls (see ``loop_wait.WAIT_MODES``)."""
         if self.wait == "auto":
             return self.busy
         return self.wait == "spin"

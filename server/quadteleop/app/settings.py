@@ -95,7 +95,9 @@ class Settings:
             raise SettingsError(f"unknown backend {self.backend!r}: sim or udp://HOST:PORT")
         if self.model is not None and not Path(self.model).is_file():
             raise SettingsError(f"no such filter model: {self.model}")
-        if self.loop_wait not in ("auto", "sleep", "spin"):
+        from .loop_wait import WAIT_MODES
+
+        if self.loop_wait not in WAIT_MODES:
             raise SettingsError(f"unknown loop wait {self.loop_wait!r}: auto, sleep or spin")
         if not 1.0 <= self.state_hz <= 200.0:
             raise SettingsError("state rate must be within 1 to 200 Hz")
